@@ -1,0 +1,204 @@
+#!/usr/bin/env python3
+"""Set-up, tests and tools of vwspd, with nothing but a Python 3.13 on the machine.
+
+    python3 build.py test [pytest args]   .venv, pinned dependencies, native module, whole test suite
+    python3 build.py demo                 bake the built-in Cornell box to out/ (EXR, PNG, stats)
+    python3 build.py bench [args]         the core benchmark (tests/benchmarks/bench_core.py)
+    python3 build.py env                  only create .venv and build the native module
+
+This script runs on any Python 3; it finds a 3.13 interpreter (the one bpy
+5.3 and Blender 5.1+ use) for the virtual environment.
+"""
+from __future__ import annotations
+
+import glob
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.abspath(__file__))
+VENV = os.path.join(ROOT, ".venv")
+PY_VERSION = (3, 13)
+
+# Every dependency, pinned. bpy 5.3.0 is Blender 5.3 as a module (Python 3.13 only).
+REQUIREMENTS = [
+    "bpy==5.3.0",
+    "embreex==4.4.0.post1",
+    "numpy==2.5.5",
+    "OpenImageIO==3.2.2.0",
+    "scipy==1.18.1",
+    "colour-science==0.4.7",
+    # build of the native module
+    "nanobind==3.1.0",
+    "scikit-build-core==1.1.2",
+    # tests
+    "pytest==9.2.0",
+    "hypothesis==6.170.40",
+]
+
+
+def log(msg: str) -> None:
+    print(f"[build] {msg}", flush=True)
+
+
+def fail(msg: str) -> None:
+    print(f"build.py: error: {msg}", file=sys.stderr)
+    sys.exit(2)
+
+
+def _version_of(exe: str) -> tuple[int, int] | None:
+    try:
+        out = subprocess.run([exe, "-c", "import sys; print(*sys.version_info[:2])"], capture_output=True,
+                             text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if out.returncode != 0:
+        return None
+    try:
+        major, minor = out.stdout.split()
+        return int(major), int(minor)
+    except ValueError:
+        return None
+
+
+def find_python() -> str:
+    """A Python 3.13 interpreter: VWSPD_PYTHON, this one, PATH, the py
+    launcher, pyenv, uv, and the usual install folders."""
+    wanted = "%d.%d" % PY_VERSION
+    looked: list[str] = []
+    candidates: list[list[str]] = []
+    if os.environ.get("VWSPD_PYTHON"):
+        candidates.append([os.environ["VWSPD_PYTHON"]])
+    candidates.append([sys.executable])
+    for name in (f"python{wanted}", "python3", "python"):
+        exe = shutil.which(name)
+        if exe:
+            candidates.append([exe])
+    home = os.path.expanduser("~")
+    pyenv_root = os.environ.get("PYENV_ROOT", os.path.join(home, ".pyenv"))
+    patterns = [
+        os.path.join(pyenv_root, "versions", f"{wanted}*", "bin", "python3"),
+        os.path.join(home, ".local", "share", "uv", "python", f"cpython-{wanted}*", "bin", "python3"),
+        f"/usr/local/bin/python{wanted}", f"/usr/bin/python{wanted}", f"/opt/python*/bin/python{wanted}",
+        os.path.join(os.environ.get("LOCALAPPDATA", ""), "Programs", "Python", "Python313", "python.exe"),
+    ]
+    for pat in patterns:
+        for exe in sorted(glob.glob(pat), reverse=True):
+            candidates.append([exe])
+    launcher = shutil.which("py")
+    for cmd in candidates:
+        looked.append(cmd[0])
+        if _version_of(cmd[0]) == PY_VERSION:
+            return cmd[0]
+    if launcher:
+        looked.append(f"py -{wanted}")
+        out = subprocess.run([launcher, f"-{wanted}", "-c", "import sys; print(sys.executable)"],
+                             capture_output=True, text=True)
+        if out.returncode == 0:
+            return out.stdout.strip()
+    fail(f"no Python {wanted} found (bpy 5.3 needs exactly {wanted}); looked at: {', '.join(looked)}, "
+         f"py -{wanted}. Install Python {wanted} (for example with pyenv or uv) or set VWSPD_PYTHON to it.")
+    raise AssertionError
+
+
+def venv_python() -> str:
+    return os.path.join(VENV, "Scripts", "python.exe") if os.name == "nt" else os.path.join(VENV, "bin", "python")
+
+
+def run(cmd: list[str], **kw) -> None:
+    log(" ".join(cmd))
+    r = subprocess.run(cmd, cwd=kw.pop("cwd", ROOT), **kw)
+    if r.returncode != 0:
+        print(f"build.py: command failed ({r.returncode}): {' '.join(cmd)}", file=sys.stderr)
+        sys.exit(r.returncode or 1)
+
+
+def _stamp(path: str) -> str | None:
+    try:
+        with open(path) as f:
+            return f.read().strip()
+    except OSError:
+        return None
+
+
+def ensure_venv() -> str:
+    py = venv_python()
+    if os.path.exists(py) and _version_of(py) != PY_VERSION:
+        log(f"{VENV} is not Python {PY_VERSION[0]}.{PY_VERSION[1]}: recreating it")
+        shutil.rmtree(VENV)
+    if not os.path.exists(py):
+        base = find_python()
+        log(f"creating {VENV} with {base}")
+        run([base, "-m", "venv", VENV])
+    reqs = hashlib.sha256("\n".join(REQUIREMENTS).encode()).hexdigest()
+    stamp = os.path.join(VENV, ".vwspd-requirements")
+    if _stamp(stamp) != reqs:
+        run([py, "-m", "pip", "install", "--disable-pip-version-check", "-q", *REQUIREMENTS])
+        with open(stamp, "w") as f:
+            f.write(reqs)
+    return py
+
+
+def native_hash() -> str:
+    h = hashlib.sha256()
+    native = os.path.join(ROOT, "native")
+    for folder, dirs, files in os.walk(native):
+        dirs[:] = sorted(d for d in dirs if d != "build")
+        for name in sorted(files):
+            path = os.path.join(folder, name)
+            h.update(os.path.relpath(path, native).encode())
+            with open(path, "rb") as f:
+                h.update(f.read())
+    return h.hexdigest()
+
+
+def ensure_native(py: str) -> None:
+    stamp = os.path.join(VENV, ".vwspd-native")
+    digest = native_hash()
+    probe = subprocess.run([py, "-c", "import vwspd_native"], capture_output=True)
+    if _stamp(stamp) == digest and probe.returncode == 0:
+        return
+    log("building the native module")
+    run([py, "-m", "pip", "install", "--disable-pip-version-check", "-q", "--no-build-isolation",
+         "--force-reinstall", "--no-deps", os.path.join(ROOT, "native")])
+    with open(stamp, "w") as f:
+        f.write(digest)
+
+
+def env() -> str:
+    py = ensure_venv()
+    ensure_native(py)
+    return py
+
+
+def main(argv: list[str]) -> int:
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(__doc__)
+        return 0
+    command, rest = argv[0], argv[1:]
+    if command == "env":
+        env()
+        return 0
+    if command == "test":
+        py = env()
+        r = subprocess.run([py, "-m", "pytest", "tests", *rest], cwd=ROOT)
+        return r.returncode
+    if command == "demo":
+        py = env()
+        os.makedirs(os.path.join(ROOT, "out"), exist_ok=True)
+        r = subprocess.run([py, "-m", "vwspd_addon", "bake", "cornell", "--vpls", "100000", "--resolution", "512x512",
+                            "--out", "out/cornell_vwspd.exr", "--preview", "out/cornell_vwspd.png",
+                            "--stats", "out/cornell_vwspd.json", *rest], cwd=ROOT)
+        return r.returncode
+    if command == "bench":
+        py = env()
+        r = subprocess.run([py, os.path.join("tests", "benchmarks", "bench_core.py"), *rest], cwd=ROOT)
+        return r.returncode
+    fail(f"unknown command {command!r}: use test, demo, bench or env")
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,61 @@
+// Rendering from the structure: per shading point, the nearest VPL, the
+// clustering zeta_p extracted from the pairs on its leaf-to-root path (paper
+// §4.1 "Extraction"), one shadow ray per cluster, and the accumulation.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "octree.hpp"
+#include "wspd.hpp"
+
+namespace vwspd {
+
+struct ShadeParams {
+    double epsilon = 0.25;     // separation, for the refinement of zeta_p
+    double ray_eps = 1e-4;     // origin offset along the normals
+    double clamp_distance = 0; // contributions use 1 / max(d, clamp)^2
+};
+
+// Shadow rays with the unoccluded contribution each would add to its point.
+struct ShadowRays {
+    std::vector<float> org, dir, tfar, contrib;  // org, dir, contrib: 3 per ray
+    std::vector<int32_t> point;
+    size_t size() const { return point.size(); }
+};
+
+// One VPL's (or cluster representative's) contribution to the Diffuse
+// Indirect pass at p: I cos(theta_x) cos(theta_p) / (pi^2 max(d, clamp)^2),
+// the Cycles convention (irradiance / pi, no albedo of the shaded surface).
+// Returns false when either cosine is not positive.
+bool contribution(const Vec3 &p, const Vec3 &np, const Vec3 &x, const Vec3 &nx,
+                  const float *intensity, double clamp, double out[3], Vec3 &dir,
+                  double &dist);
+
+// Leaf holding the VPL nearest to p among those whose normal is within 90
+// degrees of np (a VPL facing the other way usually sits on the other side of
+// a wall, and its pairs describe what is visible from there); any nearest
+// leaf when there is none.
+int32_t nearest_leaf(const Octree &t, const Vec3 &p, const Vec3 &np);
+
+// zeta_p: the leaf of the nearest VPL s, then, for every node A on the path
+// from that leaf to the root, every B in pairs(A), refined into its children
+// until it is both at least as far from s as p is (the paper's rule) and
+// well separated from p itself (d(p, b(C)) > r(C) / eps).  Leaves are taken
+// as they are.
+void extract_cut(const Octree &t, const PairsCSR &pairs, const Vec3 &p, const Vec3 &np,
+                 double epsilon, std::vector<int32_t> &stack, std::vector<int32_t> &out);
+
+// Shadow rays of zeta_p for points [0, m).  clusters[i] receives |zeta_p|.
+void cut_rays(const Octree &t, const PairsCSR &pairs, const double *p, const float *np,
+              int32_t m, const ShadeParams &sp, ShadowRays &out, int32_t *clusters);
+
+// Shadow rays of every VPL for every point: the naive reference.
+void naive_rays(const double *vpos, const float *vnrm, const float *vpow, int32_t n,
+                const double *p, const float *np, int32_t m, const ShadeParams &sp,
+                ShadowRays &out);
+
+// out[point[i]] += contrib[i] where the ray was not occluded.
+void accumulate(const ShadowRays &rays, const uint8_t *occluded, double *out);
+
+}  // namespace vwspd

@@ -1,0 +1,357 @@
+// Python bindings of the V-WSPD kernels.  Every array is checked here (shape,
+// finiteness, index ranges) and a bad one raises ValueError; the kernels
+// behind this file trust their inputs.  Every heavy call releases the GIL.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
+
+#include <optional>
+#include <thread>
+
+#include "cuts.hpp"
+#include "octree.hpp"
+#include "visibility.hpp"
+#include "wspd.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+using namespace vwspd;
+
+template <class T>
+using In = nb::ndarray<const T, nb::c_contig, nb::device::cpu>;
+template <class T>
+using Out = nb::ndarray<nb::numpy, T>;
+
+namespace {
+
+template <class T>
+Out<T> to_numpy(std::vector<T> &&v, std::initializer_list<size_t> shape) {
+    auto *heap = new std::vector<T>(std::move(v));
+    nb::capsule owner(heap, [](void *p) noexcept { delete static_cast<std::vector<T> *>(p); });
+    return Out<T>(heap->data(), shape, owner);
+}
+
+template <class T>
+Out<T> copy_numpy(const std::vector<T> &v, std::initializer_list<size_t> shape) {
+    return to_numpy(std::vector<T>(v), shape);
+}
+
+// Rows of an (n, 3) array; raises unless it is exactly that.
+template <class T>
+size_t rows3(const In<T> &a, const char *name) {
+    if (a.ndim() != 2 || a.shape(1) != 3)
+        throw InputError(std::string(name) + " must have shape (n, 3)");
+    return a.shape(0);
+}
+
+template <class T>
+void check_finite(const T *p, size_t count, const char *name) {
+    for (size_t i = 0; i < count; ++i)
+        if (!std::isfinite(p[i]))
+            throw InputError(std::string(name) + " contains NaN or Inf (element " +
+                             std::to_string(i) + ")");
+}
+
+void check_unit(const float *n, size_t rows, const char *name) {
+    check_finite(n, 3 * rows, name);
+    for (size_t i = 0; i < rows; ++i) {
+        const double l = length(load3(n + 3 * i));
+        if (std::abs(l - 1.0) > 1e-3)
+            throw InputError(std::string(name) + " must be unit vectors (row " +
+                             std::to_string(i) + " has length " + std::to_string(l) + ")");
+    }
+}
+
+void check_eps(double epsilon) {
+    if (!(epsilon > 0 && epsilon <= 1))
+        throw InputError("epsilon must be in (0, 1], got " + std::to_string(epsilon));
+}
+
+int thread_count(int threads) {
+    if (threads > 0) return threads;
+    return std::max(1u, std::thread::hardware_concurrency());
+}
+
+ShadeParams shade_params(double epsilon, double ray_eps, double clamp) {
+    if (!(ray_eps >= 0 && std::isfinite(ray_eps))) throw InputError("ray_eps must be finite and >= 0");
+    if (!(clamp >= 0 && std::isfinite(clamp))) throw InputError("clamp_distance must be finite and >= 0");
+    return {epsilon, ray_eps, clamp};
+}
+
+struct Points {
+    const double *p;
+    const float *n;
+    int32_t m;
+};
+
+Points shading_points(const In<double> &p, const In<float> &n) {
+    const size_t m = rows3(p, "points");
+    if (rows3(n, "normals") != m) throw InputError("points and normals must have the same length");
+    if (m > size_t(INT32_MAX)) throw InputError("too many shading points in one call");
+    check_finite(p.data(), 3 * m, "points");
+    check_unit(n.data(), m, "normals");
+    return {p.data(), n.data(), int32_t(m)};
+}
+
+nb::tuple rays_to_python(ShadowRays &&r) {
+    const size_t k = r.size();
+    return nb::make_tuple(to_numpy(std::move(r.org), {k, 3}), to_numpy(std::move(r.dir), {k, 3}),
+                          to_numpy(std::move(r.tfar), {k}), to_numpy(std::move(r.contrib), {k, 3}),
+                          to_numpy(std::move(r.point), {k}));
+}
+
+}  // namespace
+
+// The built structure: octree, candidate ws-pairs, and pairs(A) once decided.
+struct Structure {
+    Octree tree;
+    PairSet candidates;
+    PairsCSR pairs;
+    double epsilon = 0.25;
+    bool has_pairs = false;
+    int visibility_users = 0;  // live Visibility objects reading the candidates
+
+    void require_pairs() const {
+        if (!has_pairs) throw InputError("the structure has no pairs yet: call set_pairs() first");
+    }
+};
+
+class Visibility {
+public:
+    Visibility(Structure &s, int spv, uint64_t seed, double ray_eps)
+        : s_(s), b_(s.tree, s.candidates, spv, seed, check_ray_eps(ray_eps)) {
+        ++s_.visibility_users;
+    }
+    ~Visibility() { --s_.visibility_users; }
+    static double check_ray_eps(double e) {
+        if (!(e >= 0 && std::isfinite(e))) throw InputError("ray_eps must be finite and >= 0");
+        return e;
+    }
+    VisibilityBuilder &builder() { return b_; }
+    Structure &s_;
+
+private:
+    VisibilityBuilder b_;
+};
+
+NB_MODULE(vwspd_native, m) {
+    m.doc() = "V-WSPD kernels: compressed octree, WSPD, visibility wavefront, cuts.";
+
+    nb::class_<Structure>(m, "Structure")
+        .def_static(
+            "build",
+            [](In<double> pos, In<float> nrm, In<float> power, double epsilon, uint64_t seed,
+               int threads) {
+                const size_t n = rows3(pos, "positions");
+                if (n == 0) throw InputError("no VPLs: the structure needs at least one");
+                if (n >= size_t(INT32_MAX) / 2) throw InputError("too many VPLs for one structure");
+                if (rows3(nrm, "normals") != n || rows3(power, "power") != n)
+                    throw InputError("positions, normals and power must have the same length");
+                check_eps(epsilon);
+                check_finite(pos.data(), 3 * n, "positions");
+                check_unit(nrm.data(), n, "normals");
+                check_finite(power.data(), 3 * n, "power");
+                for (size_t i = 0; i < 3 * n; ++i)
+                    if (power.data()[i] < 0) throw InputError("power must be >= 0");
+                auto *s = new Structure();
+                try {
+                    nb::gil_scoped_release release;
+                    s->epsilon = epsilon;
+                    s->tree = build_octree(pos.data(), nrm.data(), power.data(), int32_t(n), seed);
+                    s->candidates = wspd_pairs(s->tree, epsilon, thread_count(threads));
+                } catch (...) {
+                    delete s;
+                    throw;
+                }
+                return s;
+            },
+            "positions"_a, "normals"_a, "power"_a, "epsilon"_a, "seed"_a = 0, "threads"_a = 0,
+            nb::rv_policy::take_ownership,
+            "Compressed octree over the VPLs and the candidate ws-pairs (Algorithm 1).")
+        .def(
+            "set_pairs",
+            [](Structure &s, std::optional<In<uint8_t>> accepted) {
+                const uint8_t *acc = nullptr;
+                if (accepted) {
+                    if (accepted->ndim() != 1 || accepted->shape(0) != 2 * s.candidates.size())
+                        throw InputError("accepted must hold two flags per candidate pair");
+                    acc = accepted->data();
+                }
+                nb::gil_scoped_release release;
+                s.pairs = directed_pairs(s.tree.nodes(), s.candidates, acc);
+                s.has_pairs = true;
+            },
+            "accepted"_a.none(),
+            "Decides pairs(A) from the candidates: None keeps both directions of every "
+            "candidate (geometric WSPD), else two flags per candidate.")
+        .def("release_candidates",
+             [](Structure &s) {
+                 if (s.visibility_users)
+                     throw InputError("a Visibility step still reads the candidates");
+                 s.candidates = PairSet();
+             })
+        .def_prop_ro("vpl_count", [](const Structure &s) { return s.tree.n; })
+        .def_prop_ro("node_count", [](const Structure &s) { return s.tree.nodes(); })
+        .def_prop_ro("candidate_count", [](const Structure &s) { return s.candidates.size(); })
+        .def_prop_ro("pair_count", [](const Structure &s) { return s.pairs.targets.size(); })
+        .def_prop_ro("epsilon", [](const Structure &s) { return s.epsilon; })
+        .def_prop_ro("nbytes",
+                     [](const Structure &s) {
+                         return s.tree.bytes() + s.pairs.bytes() + s.candidates.size() * 8;
+                     })
+        .def(
+            "arrays",
+            [](const Structure &s) {
+                const Octree &t = s.tree;
+                const size_t n = size_t(t.n), k = size_t(t.nodes());
+                nb::dict d;
+                d["positions"] = copy_numpy(t.pos, {n, 3});
+                d["normals"] = copy_numpy(t.nrm, {n, 3});
+                d["power"] = copy_numpy(t.power, {n, 3});
+                d["order"] = copy_numpy(t.order, {n});
+                d["leaf_of"] = copy_numpy(t.leaf_of, {n});
+                d["parent"] = copy_numpy(t.parent, {k});
+                d["first_child"] = copy_numpy(t.first_child, {k});
+                d["child_count"] = copy_numpy(t.child_count, {k});
+                d["level"] = copy_numpy(t.level, {k});
+                d["begin"] = copy_numpy(t.begin, {k});
+                d["end"] = copy_numpy(t.end, {k});
+                d["rep"] = copy_numpy(t.rep, {k});
+                d["center"] = copy_numpy(t.center, {k, 3});
+                d["radius"] = copy_numpy(t.radius, {k});
+                d["intensity"] = copy_numpy(t.intensity, {k, 3});
+                std::vector<double> shading(k);
+                for (size_t i = 0; i < k; ++i) shading[i] = t.shading_radius(int32_t(i));
+                d["shading_radius"] = to_numpy(std::move(shading), {k});
+                d["candidates_a"] = copy_numpy(s.candidates.a, {s.candidates.size()});
+                d["candidates_b"] = copy_numpy(s.candidates.b, {s.candidates.size()});
+                d["pair_offsets"] = copy_numpy(s.pairs.offsets, {s.pairs.offsets.size()});
+                d["pair_targets"] = copy_numpy(s.pairs.targets, {s.pairs.targets.size()});
+                d["cube"] = t.cube;
+                return d;
+            },
+            "Copies of every array of the structure (nodes breadth first, VPLs in "
+            "Morton order).")
+        .def(
+            "cuts",
+            [](const Structure &s, In<double> points, In<float> normals) {
+                s.require_pairs();
+                const Points pts = shading_points(points, normals);
+                std::vector<int64_t> offsets(size_t(pts.m) + 1, 0);
+                std::vector<int32_t> nodes;
+                {
+                    nb::gil_scoped_release release;
+                    std::vector<int32_t> stack, cut;
+                    for (int32_t i = 0; i < pts.m; ++i) {
+                        extract_cut(s.tree, s.pairs, load3(pts.p + 3 * size_t(i)),
+                                    load3(pts.n + 3 * size_t(i)), s.epsilon, stack, cut);
+                        nodes.insert(nodes.end(), cut.begin(), cut.end());
+                        offsets[size_t(i) + 1] = int64_t(nodes.size());
+                    }
+                }
+                const size_t k = nodes.size();
+                return nb::make_tuple(to_numpy(std::move(offsets), {size_t(pts.m) + 1}),
+                                      to_numpy(std::move(nodes), {k}));
+            },
+            "points"_a, "normals"_a, "zeta_p of every point, as CSR (offsets, node ids).")
+        .def(
+            "cut_rays",
+            [](const Structure &s, In<double> points, In<float> normals, double ray_eps,
+               double clamp_distance) {
+                s.require_pairs();
+                const Points pts = shading_points(points, normals);
+                const ShadeParams sp = shade_params(s.epsilon, ray_eps, clamp_distance);
+                ShadowRays rays;
+                std::vector<int32_t> clusters(size_t(pts.m));
+                {
+                    nb::gil_scoped_release release;
+                    cut_rays(s.tree, s.pairs, pts.p, pts.n, pts.m, sp, rays, clusters.data());
+                }
+                nb::tuple r = rays_to_python(std::move(rays));
+                return nb::make_tuple(r[0], r[1], r[2], r[3], r[4],
+                                      to_numpy(std::move(clusters), {size_t(pts.m)}));
+            },
+            "points"_a, "normals"_a, "ray_eps"_a, "clamp_distance"_a,
+            "Shadow rays of zeta_p for every point: (origins, directions, tfar, "
+            "contributions, point index, clusters per point).");
+
+    nb::class_<Visibility>(m, "Visibility")
+        .def(nb::init<Structure &, int, uint64_t, double>(), "structure"_a, "spv"_a,
+             "seed"_a = 0, "ray_eps"_a, nb::keep_alive<1, 2>(),
+             "The visibility wavefront of §4.2 over the structure's candidates.")
+        .def("next_round",
+             [](Visibility &v) -> nb::object {
+                 RayBatch batch;
+                 bool more;
+                 {
+                     nb::gil_scoped_release release;
+                     more = v.builder().next_round(batch);
+                 }
+                 if (!more) return nb::none();
+                 const size_t k = batch.size();
+                 return nb::make_tuple(to_numpy(std::move(batch.org), {k, 3}),
+                                       to_numpy(std::move(batch.dir), {k, 3}),
+                                       to_numpy(std::move(batch.tfar), {k}));
+             })
+        .def("consume",
+             [](Visibility &v, In<uint8_t> occluded) {
+                 if (occluded.ndim() != 1) throw InputError("occluded must be one-dimensional");
+                 nb::gil_scoped_release release;
+                 v.builder().consume(occluded.data(), occluded.shape(0));
+             })
+        .def("accepted",
+             [](Visibility &v) {
+                 const auto &a = v.builder().accepted();
+                 return copy_numpy(a, {a.size()});
+             })
+        .def_prop_ro("rays_cast", [](Visibility &v) { return v.builder().rays_cast(); })
+        .def_prop_ro("rounds", [](Visibility &v) { return v.builder().rounds(); });
+
+    m.def(
+        "naive_rays",
+        [](In<double> vpos, In<float> vnrm, In<float> vpow, In<double> points, In<float> normals,
+           double ray_eps, double clamp_distance) {
+            const size_t n = rows3(vpos, "vpl positions");
+            if (rows3(vnrm, "vpl normals") != n || rows3(vpow, "vpl power") != n)
+                throw InputError("vpl positions, normals and power must have the same length");
+            check_finite(vpos.data(), 3 * n, "vpl positions");
+            check_unit(vnrm.data(), n, "vpl normals");
+            check_finite(vpow.data(), 3 * n, "vpl power");
+            const Points pts = shading_points(points, normals);
+            const ShadeParams sp = shade_params(1.0, ray_eps, clamp_distance);
+            ShadowRays rays;
+            {
+                nb::gil_scoped_release release;
+                naive_rays(vpos.data(), vnrm.data(), vpow.data(), int32_t(n), pts.p, pts.n, pts.m,
+                           sp, rays);
+            }
+            return rays_to_python(std::move(rays));
+        },
+        "vpl_positions"_a, "vpl_normals"_a, "vpl_power"_a, "points"_a, "normals"_a, "ray_eps"_a,
+        "clamp_distance"_a, "Shadow rays from every point to every VPL (the reference).");
+
+    m.def(
+        "accumulate",
+        [](In<int32_t> point, In<float> contrib, In<uint8_t> occluded, size_t m) {
+            const size_t k = rows3(contrib, "contributions");
+            if (point.ndim() != 1 || point.shape(0) != k || occluded.ndim() != 1 ||
+                occluded.shape(0) != k)
+                throw InputError("point, contributions and occluded must have the same length");
+            for (size_t i = 0; i < k; ++i)
+                if (point.data()[i] < 0 || size_t(point.data()[i]) >= m)
+                    throw InputError("point index out of range at ray " + std::to_string(i));
+            std::vector<double> out(3 * m, 0.0);
+            {
+                nb::gil_scoped_release release;
+                ShadowRays view;  // accumulate() reads only point and contrib
+                view.point.assign(point.data(), point.data() + k);
+                view.contrib.assign(contrib.data(), contrib.data() + 3 * k);
+                accumulate(view, occluded.data(), out.data());
+            }
+            return to_numpy(std::move(out), {m, 3});
+        },
+        "point"_a, "contributions"_a, "occluded"_a, "count"_a,
+        "Sums the unoccluded contributions per point: an (count, 3) float64 array.");
+}

@@ -1,0 +1,70 @@
+// Compressed octree over the VPLs (paper §4.1).
+//
+// The VPLs are sorted along a 63-bit Morton curve (21 bits per axis over the
+// bounding cube).  A node is a contiguous range [begin, end) of that order; an
+// internal node splits its range at the first octree level where its codes
+// differ, so chains of single-child cells are skipped (compression).
+//
+// Coincident VPLs: points that share a Morton code (the same cell of side
+// cube / 2^21) cannot be split further.  They are *bucketed*: one leaf holds
+// the whole run, acts as one merged light (summed intensity, representative
+// drawn by intensity like any cluster) and its radius is the exact radius of
+// its points, 0 for exact duplicates.  The depth is therefore bounded by 21
+// levels whatever the input, and the VPLs themselves are kept unchanged, so
+// the naive reference still sums every one of them.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "common.hpp"
+
+namespace vwspd {
+
+constexpr int kMortonLevels = 21;
+
+struct Octree {
+    // VPLs, in Morton order.
+    int32_t n = 0;
+    std::vector<double> pos;      // 3n
+    std::vector<float> nrm;       // 3n, unit, facing the side the light came from
+    std::vector<float> power;     // 3n, flux times albedo (RGB)
+    std::vector<int32_t> order;   // sorted index -> caller's index
+    std::vector<int32_t> leaf_of; // sorted index -> leaf node
+
+    // Nodes, breadth first: parents before children, siblings contiguous.
+    std::vector<int32_t> parent;       // -1 for the root
+    std::vector<int32_t> first_child;  // -1 for a leaf
+    std::vector<uint8_t> child_count;  // 0 for a leaf
+    std::vector<uint8_t> level;        // internal: level it splits at; leaf: level of its cell
+    std::vector<int32_t> begin, end;   // range of sorted VPLs
+    std::vector<int32_t> rep;          // sorted index of the representative light
+    std::vector<double> center;        // 3 per node: centre of the bounding ball
+    std::vector<double> radius;        // radius of the bounding ball (exact over the points)
+    std::vector<float> intensity;      // 3 per node: summed power
+
+    Vec3 origin;        // min corner of the root cube
+    double cube = 0;    // side of the root cube
+
+    int32_t nodes() const { return int32_t(parent.size()); }
+    bool is_leaf(int32_t i) const { return child_count[i] == 0; }
+    Vec3 ball_center(int32_t i) const { return load3(&center[3 * size_t(i)]); }
+    Vec3 vpl_pos(int32_t s) const { return load3(&pos[3 * size_t(s)]); }
+    Vec3 vpl_nrm(int32_t s) const { return load3(&nrm[3 * size_t(s)]); }
+
+    // Radius of a node seen as a *shading* node (§4.2).  The paper says a leaf
+    // cannot have radius 0 there but leaves the value open.  We give a leaf the
+    // ball inscribed in its cell of the uncompressed octree: half the side of
+    // the largest cube around it that holds no other VPL.  It follows the
+    // local VPL density (isolated VPLs stand for a wide area of shading
+    // points), it is scale-free, and it costs nothing to store.
+    double shading_radius(int32_t i) const;
+
+    size_t bytes() const;
+};
+
+// Builds the octree.  pos/nrm/power are n x 3, row major; n >= 1.
+Octree build_octree(const double *pos, const float *nrm, const float *power, int32_t n,
+                    uint64_t seed);
+
+}  // namespace vwspd

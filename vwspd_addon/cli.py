@@ -1,0 +1,128 @@
+"""python -m vwspd_addon bake [SCENE] ...: the pass from the command line.
+
+Exit codes: 0 done, 2 bad input (a one-line message says what to do),
+1 any other failure."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse exits with 2 as well; keep our one-line style
+        self.print_usage(sys.stderr)
+        sys.stderr.write(f"vwspd: error: {message}\n")
+        sys.exit(EXIT_BAD_INPUT)
+
+
+def _resolution(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"resolution must look like 512x512, got {text!r}") from None
+    return w, h
+
+
+def parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="python -m vwspd_addon", description="Bake an indirect-diffuse pass with V-WSPD.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    b = sub.add_parser("bake", help="bake the pass of a scene to EXR")
+    b.add_argument("scene", nargs="?", default="cornell",
+                   help="a built-in scene: cornell (default) or interior")
+    b.add_argument("--method", default="vwspd", help="naive, wspd or vwspd (default)")
+    b.add_argument("--vpls", type=int, default=100_000, help="number of VPLs (default 100000)")
+    b.add_argument("--epsilon", type=float, default=0.25, help="WSPD separation in (0, 1] (default 0.25)")
+    b.add_argument("--spv", type=int, default=5, help="visibility samples per pair for vwspd (default 5)")
+    b.add_argument("--clamp", type=float, default=1.0,
+                   help="clamping distance in mean VPL spacings, 0 for none (default 1)")
+    b.add_argument("--resolution", type=_resolution, default=(512, 512), help="WxH (default 512x512)")
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--threads", type=int, default=None, help="worker threads (default: all cores)")
+    b.add_argument("--out", default=None, help="output EXR (default out/<scene>_<method>.exr)")
+    b.add_argument("--preview", default=None, help="also write a tone-mapped PNG here")
+    b.add_argument("--stats", default=None, help="write the bake's statistics as JSON here")
+    b.add_argument("--view-layer", default="ViewLayer", help="layer name in the EXR channel names")
+    b.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def bake_command(args) -> int:
+    from .core import exr
+    from .core.errors import InputError
+    from .core.procedural import BUILTIN
+    from .core.progress import TerminalProgress
+    from .core.render import Settings, bake
+
+    if args.scene.endswith(".blend"):
+        raise InputError(".blend scenes need the Blender export, which is not part of this build yet: "
+                         "use a built-in scene (cornell, interior)")
+    if args.scene not in BUILTIN:
+        raise InputError(f"unknown scene {args.scene!r}: use one of {', '.join(BUILTIN)}")
+    out = args.out or os.path.join("out", f"{args.scene}_{args.method}.exr")
+    if not out.lower().endswith(".exr"):
+        raise InputError(f"--out must end in .exr, got {out!r}")
+    exr.check_writable(out)
+    for extra in (args.preview, args.stats):
+        if extra:
+            exr.check_writable(extra)
+    w, h = args.resolution
+    settings = Settings(method=args.method, vpls=args.vpls, epsilon=args.epsilon, spv=args.spv, seed=args.seed,
+                        clamp=args.clamp, width=w, height=h, threads=args.threads).validate()
+    progress = None if args.quiet else TerminalProgress()
+    try:
+        result = bake(BUILTIN[args.scene](), settings, progress)
+    finally:
+        if progress:
+            progress.close()
+    stats = result.stats
+    meta = {k: stats[k] for k in ("method", "vpl_count", "epsilon", "spv", "seed", "clamp", "scene",
+                                  "build_seconds", "render_seconds", "shadow_rays", "pairs")}
+    stats["out"] = exr.write_pass(out, result.image, layer=args.view_layer, metadata=meta)
+    if args.preview:
+        stats["preview"] = exr.write_preview(args.preview, result.image)
+    if args.stats:
+        _write_json(args.stats, stats)
+    print(_summary(stats))
+    return EXIT_OK
+
+
+def _write_json(path: str, data: dict) -> None:
+    tmp = f"{path}.tmp-{os.getpid()}"
+    try:
+        with open(tmp, "w") as f:
+            json.dump(data, f, indent=2, sort_keys=True)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _summary(s: dict) -> str:
+    return (f"{s['method']}: {s['vpl_count']} VPLs, build {s['build_seconds']:.2f} s, render {s['render_seconds']:.2f} s "
+            f"({100 * s['embree_fraction']:.0f}% in embreex), {s['shadow_rays_per_pixel']:.1f} shadow rays/pixel, "
+            f"{s['pairs']} pairs, {s['bytes_per_vpl']:.0f} B/VPL, peak {s['peak_rss_mb']:.0f} MB -> {s['out']}")
+
+
+def main(argv=None) -> int:
+    from .core.errors import InputError
+
+    args = parser().parse_args(argv)
+    try:
+        if args.command == "bake":
+            return bake_command(args)
+    except InputError as e:
+        sys.stderr.write(f"vwspd: error: {e}\n")
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        sys.stderr.write("vwspd: interrupted\n")
+        return EXIT_FAILURE
+    except Exception as e:  # a bug or an environment problem: say what, keep the traceback short
+        sys.stderr.write(f"vwspd: failed: {type(e).__name__}: {e}\n")
+        if os.environ.get("VWSPD_DEBUG"):
+            raise
+        return EXIT_FAILURE
+    return EXIT_FAILURE

@@ -1,0 +1,129 @@
+"""The pass on disk: a float EXR in Blender's multilayer naming, and a PNG
+preview. Files are written to a temporary name in the target folder and
+renamed, so a failed or interrupted write leaves nothing behind."""
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+
+import numpy as np
+
+from .errors import InputError
+
+PASS_NAME = "VWSPD_DiffInd"  # our own name: it must not shadow Cycles' 'Diffuse Indirect'
+DEFAULT_LAYER = "ViewLayer"
+
+
+def _oiio():
+    import OpenImageIO  # imported late: inside Blender the bundled module must be exposed first
+
+    return OpenImageIO
+
+
+def channel_names(layer: str, pass_name: str = PASS_NAME) -> list[str]:
+    """<view layer>.<pass>.<R|G|B>, as Blender's multilayer EXR."""
+    return [f"{layer}.{pass_name}.{c}" for c in "RGB"]
+
+
+def check_writable(path: str) -> str:
+    """Fails early (before any work) when path cannot be written."""
+    path = os.path.abspath(path)
+    folder = os.path.dirname(path)
+    if os.path.isdir(path):
+        raise InputError(f"output path {path} is a folder: give a file name ending in .exr")
+    if not os.path.isdir(folder):
+        raise InputError(f"output folder {folder} does not exist: create it or choose another path")
+    if not os.access(folder, os.W_OK):
+        raise InputError(f"output folder {folder} is not writable: choose another path")
+    return path
+
+
+@contextlib.contextmanager
+def _atomic(path: str, suffix: str):
+    path = check_writable(path)
+    fd, tmp = tempfile.mkstemp(prefix=".vwspd-", suffix=suffix, dir=os.path.dirname(path))
+    os.close(fd)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_pass(path: str, image: np.ndarray, layer: str = DEFAULT_LAYER, pass_name: str = PASS_NAME,
+               metadata: dict | None = None) -> str:
+    """Writes an (h, w, 3) image as a float EXR; metadata values become
+    'vwspd/<key>' attributes. Returns the absolute path."""
+    oiio = _oiio()
+    img = np.ascontiguousarray(image, dtype=np.float32)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError("image must have shape (height, width, 3)")
+    h, w, _ = img.shape
+    spec = oiio.ImageSpec(w, h, 3, "float")
+    spec.channelnames = tuple(channel_names(layer, pass_name))
+    spec.attribute("compression", "zip")
+    for key, value in (metadata or {}).items():
+        if isinstance(value, bool):
+            value = int(value)
+        if isinstance(value, (int, np.integer)) and abs(int(value)) < 2**31:
+            spec.attribute(f"vwspd/{key}", int(value))
+        elif isinstance(value, (float, np.floating, int)):
+            spec.attribute(f"vwspd/{key}", float(value))
+        else:
+            spec.attribute(f"vwspd/{key}", str(value))
+    with _atomic(path, ".exr") as tmp:
+        out = oiio.ImageOutput.create(tmp)
+        if out is None or not out.open(tmp, spec):
+            raise OSError(f"cannot write {path}: {oiio.geterror()}")
+        ok = out.write_image(img)
+        out.close()
+        if not ok:
+            raise OSError(f"cannot write {path}: {out.geterror()}")
+    return os.path.abspath(path)
+
+
+def read_pass(path: str, layer: str = DEFAULT_LAYER, pass_name: str = PASS_NAME):
+    """(image (h, w, 3) float32, metadata dict) of a pass written by write_pass."""
+    oiio = _oiio()
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        raise OSError(f"cannot read {path}: {oiio.geterror()}")
+    try:
+        spec = inp.spec()
+        names = list(spec.channelnames)
+        idx = [names.index(c) for c in channel_names(layer, pass_name)]
+        pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")
+    finally:
+        inp.close()
+    meta = {a.name[len("vwspd/"):]: a.value for a in spec.extra_attribs if a.name.startswith("vwspd/")}
+    return np.asarray(pixels)[:, :, idx], meta
+
+
+def tonemap(image: np.ndarray, exposure: float | None = None) -> np.ndarray:
+    """8-bit sRGB preview; by default the 99th luminance percentile of the lit
+    pixels maps to 0.8 before the sRGB curve."""
+    img = np.maximum(np.asarray(image, dtype=np.float64), 0)
+    if exposure is None:
+        lum = img @ np.array([0.2126, 0.7152, 0.0722])
+        lit = lum[lum > 0]
+        exposure = 0.8 / np.percentile(lit, 99) if len(lit) else 1.0
+    x = np.clip(img * exposure, 0, 1)
+    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    return (srgb * 255 + 0.5).astype(np.uint8)
+
+
+def write_preview(path: str, image: np.ndarray) -> str:
+    oiio = _oiio()
+    rgb = np.ascontiguousarray(tonemap(image))
+    h, w, _ = rgb.shape
+    with _atomic(path, ".png") as tmp:
+        out = oiio.ImageOutput.create(tmp)
+        if out is None or not out.open(tmp, oiio.ImageSpec(w, h, 3, "uint8")):
+            raise OSError(f"cannot write {path}: {oiio.geterror()}")
+        ok = out.write_image(rgb)
+        out.close()
+        if not ok:
+            raise OSError(f"cannot write {path}: {out.geterror()}")
+    return os.path.abspath(path)

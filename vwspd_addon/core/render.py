@@ -1,0 +1,208 @@
+"""The three renderers of the pass, on one VPL set.
+
+naive  every VPL for every shading point: the reference.
+wspd   the geometric WSPD (spv = 0): one shadow ray per cluster of zeta_p.
+vwspd  the V-WSPD of the paper: the same, over pairs kept by visibility.
+
+The pass follows Cycles' Diffuse Indirect: irradiance / pi from light that
+has bounced at least once, at the first camera hit, without the albedo of
+the shaded surface. Pixels that see no geometry are 0.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import resource
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import vwspd_native
+
+from .errors import InputError
+from .rays import RayService
+from .scene import Scene
+from .structure import BuildStats, build_structure
+from .vpl import VPLSet, trace_vpls
+
+METHODS = ("naive", "wspd", "vwspd")
+RAYS_PER_TILE = 1 << 19
+
+
+@dataclasses.dataclass
+class Settings:
+    method: str = "vwspd"
+    vpls: int = 100_000
+    epsilon: float = 0.25
+    spv: int = 5
+    seed: int = 0
+    clamp: float = 1.0      # clamping distance in mean VPL spacings; 0 disables
+    width: int = 512
+    height: int = 512
+    threads: int | None = None
+
+    def validate(self) -> "Settings":
+        if self.method not in METHODS:
+            raise InputError(f"--method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if not isinstance(self.vpls, int) or self.vpls < 1:
+            raise InputError(f"--vpls must be a whole number >= 1, got {self.vpls}")
+        if not (isinstance(self.epsilon, (int, float)) and 0 < self.epsilon <= 1):
+            raise InputError(f"--epsilon must be in (0, 1], got {self.epsilon}")
+        if not isinstance(self.spv, int) or self.spv < 0:
+            raise InputError(f"--spv must be a whole number >= 0, got {self.spv}")
+        if not (math.isfinite(self.clamp) and self.clamp >= 0):
+            raise InputError(f"--clamp must be finite and >= 0, got {self.clamp}")
+        if self.width < 1 or self.height < 1:
+            raise InputError(f"--resolution {self.width}x{self.height} is empty: use at least 1x1")
+        if self.threads is not None and self.threads < 1:
+            raise InputError("--threads must be >= 1")
+        return self
+
+    @property
+    def structure_spv(self) -> int:
+        return 0 if self.method == "wspd" else self.spv
+
+
+@dataclasses.dataclass
+class ShadingPoints:
+    points: np.ndarray   # (m, 3) float64
+    normals: np.ndarray  # (m, 3) float32, facing the viewer
+    pixel: np.ndarray    # (m,) flat pixel index
+
+
+def clamp_distance(scene: Scene, vpl_count: int, clamp: float) -> float:
+    """clamp mean VPL spacings, the spacing being sqrt(scene area / VPLs):
+    scale free, and shrinking as the VPL count grows."""
+    if clamp <= 0 or vpl_count == 0:
+        return 0.0
+    return clamp * math.sqrt(float(scene.areas.sum()) / vpl_count)
+
+
+def primary_hits(scene: Scene, rays: RayService, width: int, height: int) -> ShadingPoints:
+    if scene.camera is None:
+        raise InputError("the scene has no camera: add one and make it the scene's active camera")
+    org, dirs, tnear, tfar = scene.camera.rays(width, height)
+    start = org + dirs * tnear[:, None]
+    prim, _, u, v = rays.intersect(start, dirs, np.maximum(tfar - tnear, 0))
+    hit = np.flatnonzero(prim >= 0)
+    prim, u, v = prim[hit], u[hit].astype(np.float64), v[hit].astype(np.float64)
+    d = dirs[hit]
+    ng = scene.face_normals[prim]
+    ng = np.where((np.einsum("ij,ij->i", ng, d) > 0)[:, None], -ng, ng)
+    ns = scene.shading_normals(prim, u, v)
+    ns = np.where((np.einsum("ij,ij->i", ns, ng) < 0)[:, None], -ns, ns)
+    return ShadingPoints(scene.surface_points(prim, u, v), _unit32(ns), hit)
+
+
+class Shader:
+    """Shades arbitrary surface points with one method, tile by tile on a
+    thread pool: native ray emission, embreex, native accumulation, each
+    without the GIL."""
+
+    def __init__(self, method: str, vpls: VPLSet, rays: RayService, ray_eps: float, clamp: float,
+                 structure: vwspd_native.Structure | None = None):
+        if method != "naive" and structure is None and len(vpls):
+            raise InputError(f"method {method} needs a structure")
+        self.method, self.vpls, self.rays, self.structure = method, vpls, rays, structure
+        self.ray_eps, self.clamp = ray_eps, clamp
+        self.shadow_rays = 0
+        self.clusters = 0
+
+    def shade(self, points: np.ndarray, normals: np.ndarray, progress=None) -> np.ndarray:
+        m = len(points)
+        out = np.zeros((m, 3))
+        if m == 0 or len(self.vpls) == 0:
+            return out
+        points = np.ascontiguousarray(points, dtype=np.float64)
+        normals = _unit32(normals)
+        if self.method == "naive":
+            tile = max(1, RAYS_PER_TILE // len(self.vpls))
+        else:
+            tile = 1024
+        tiles = [(lo, min(lo + tile, m)) for lo in range(0, m, tile)]
+        done = 0
+
+        def run(lohi):
+            lo, hi = lohi
+            if self.method == "naive":
+                v = self.vpls
+                org, dirs, tfar, contrib, point = vwspd_native.naive_rays(
+                    v.positions, v.normals, v.power, points[lo:hi], normals[lo:hi], self.ray_eps, self.clamp)
+                clusters = len(tfar)
+            else:
+                org, dirs, tfar, contrib, point, per_point = self.structure.cut_rays(
+                    points[lo:hi], normals[lo:hi], self.ray_eps, self.clamp)
+                clusters = int(per_point.sum())
+            occluded = self.rays.occluded_serial(org, dirs, tfar)
+            return lo, hi, vwspd_native.accumulate(point, contrib, occluded, hi - lo), len(tfar), clusters
+
+        with ThreadPoolExecutor(self.rays.threads, thread_name_prefix="vwspd-shade") as pool:
+            for lo, hi, values, count, clusters in pool.map(run, tiles):
+                out[lo:hi] = values
+                self.shadow_rays += count
+                self.clusters += clusters
+                done += hi - lo
+                if progress:
+                    progress("rendering", done / m)
+        return out
+
+
+@dataclasses.dataclass
+class BakeResult:
+    image: np.ndarray   # (height, width, 3) float32, row 0 at the top
+    stats: dict
+    vpls: VPLSet
+    structure: vwspd_native.Structure | None
+
+
+def bake(scene: Scene, settings: Settings, progress=None) -> BakeResult:
+    """The whole pass: VPLs, structure, primary hits, shading."""
+    settings.validate()
+    scene.validate()
+    if scene.camera is None:
+        raise InputError("the scene has no camera: add one and make it the scene's active camera")
+    stats: dict = {"scene": scene.name, "triangles": int(len(scene.triangles))}
+    with RayService(scene.vertices, scene.triangles, settings.threads) as rays:
+        t0 = time.perf_counter()
+        vpls = trace_vpls(scene, rays, settings.vpls, settings.seed, progress)
+        stats["vpl_seconds"] = time.perf_counter() - t0
+        structure, build = None, BuildStats()
+        if settings.method != "naive" and len(vpls):
+            structure, build = build_structure(vpls, settings.epsilon, settings.structure_spv, settings.seed,
+                                               rays, scene.ray_eps, progress)
+        t1 = time.perf_counter()
+        hits = primary_hits(scene, rays, settings.width, settings.height)
+        stats["primary_seconds"] = time.perf_counter() - t1
+        clamp = clamp_distance(scene, len(vpls), settings.clamp)
+        shader = Shader(settings.method, vpls, rays, scene.ray_eps, clamp, structure)
+        ray_t0 = rays.seconds
+        t2 = time.perf_counter()
+        values = shader.shade(hits.points, hits.normals, progress)
+        render_seconds = time.perf_counter() - t2
+        ray_seconds = rays.seconds - ray_t0
+        threads = rays.threads
+    image = np.zeros((settings.width * settings.height, 3), np.float32)
+    image[hits.pixel] = values
+    pixels = settings.width * settings.height
+    stats.update(
+        method=settings.method, vpl_count=len(vpls), light_paths=vpls.paths, epsilon=settings.epsilon,
+        spv=settings.structure_spv if settings.method != "naive" else 0, seed=settings.seed,
+        clamp=settings.clamp, clamp_distance=clamp, width=settings.width, height=settings.height,
+        threads=threads, build_seconds=build.build_seconds, octree_wspd_seconds=build.octree_wspd_seconds,
+        visibility_seconds=build.visibility_seconds, visibility_ray_seconds=build.visibility_ray_seconds,
+        visibility_rays=build.visibility_rays, candidate_pairs=build.candidate_pairs,
+        visibility_rays_per_direction=build.visibility_rays / max(1, 2 * build.candidate_pairs),
+        pairs=build.pairs, nodes=build.nodes, structure_bytes=build.structure_bytes,
+        bytes_per_vpl=build.structure_bytes / max(1, len(vpls)),
+        render_seconds=render_seconds, ray_seconds=ray_seconds,
+        embree_fraction=ray_seconds / max(1e-12, render_seconds * threads),
+        shadow_rays=shader.shadow_rays, shadow_rays_per_pixel=shader.shadow_rays / pixels,
+        clusters_per_point=shader.clusters / max(1, len(hits.pixel)),
+        peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+    )
+    return BakeResult(image.reshape(settings.height, settings.width, 3), stats, vpls, structure)
+
+
+def _unit32(n: np.ndarray) -> np.ndarray:
+    n = np.asarray(n, dtype=np.float64)
+    return np.ascontiguousarray(n / np.linalg.norm(n, axis=1, keepdims=True), dtype=np.float32)

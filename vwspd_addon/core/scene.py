@@ -1,0 +1,141 @@
+"""The scene as flat numpy arrays: the only thing the core knows of Blender.
+
+Units and conventions follow Blender: metres, Z up, a camera looking down its
+local -Z with +Y up. Colours are linear Rec.709 RGB.
+"""
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+import numpy as np
+
+from .camera import Camera
+from .errors import InputError
+from .lights import Light
+
+
+@dataclasses.dataclass
+class Scene:
+    vertices: np.ndarray            # (V, 3) float64
+    triangles: np.ndarray           # (T, 3) int32
+    albedo: np.ndarray              # (T, 3) float32 in [0, 1], diffuse reflectance
+    emission: np.ndarray | None = None        # (T, 3) float32, radiance W/(m^2 sr), both sides
+    corner_normals: np.ndarray | None = None  # (T, 3, 3) float32, shading normals per corner
+    lights: list[Light] = dataclasses.field(default_factory=list)
+    camera: Camera | None = None
+    name: str = "scene"
+
+    # Derived on validate(): geometric unit normals and areas per triangle.
+    face_normals: np.ndarray = dataclasses.field(init=False, repr=False, default=None)
+    areas: np.ndarray = dataclasses.field(init=False, repr=False, default=None)
+
+    def validate(self) -> "Scene":
+        """Checks every array, drops degenerate triangles (with a warning), and
+        derives normals and areas. Raises InputError on what cannot be fixed."""
+        v = np.asarray(self.vertices, dtype=np.float64)
+        t = np.asarray(self.triangles)
+        if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
+            raise InputError("the scene has no vertices: add at least one renderable mesh")
+        if t.ndim != 2 or t.shape[1] != 3 or len(t) == 0:
+            raise InputError("the scene has no triangles: add at least one renderable mesh")
+        if not np.isfinite(v).all():
+            bad = int(np.argwhere(~np.isfinite(v).all(axis=1))[0, 0])
+            raise InputError(f"vertex {bad} is NaN or Inf: fix or remove the mesh that holds it")
+        if not np.issubdtype(t.dtype, np.integer) or t.min() < 0 or t.max() >= len(v):
+            raise InputError("triangle indices must be integers in [0, number of vertices)")
+        t = t.astype(np.int32)
+        albedo = _per_triangle(self.albedo, len(t), "albedo")
+        if (albedo < 0).any() or (albedo > 1).any():
+            raise InputError("albedo must lie in [0, 1]: a diffuse surface cannot reflect more than it gets")
+        emission = None
+        if self.emission is not None:
+            emission = _per_triangle(self.emission, len(t), "emission")
+            if (emission < 0).any():
+                raise InputError("emission must be >= 0")
+            if not emission.any():
+                emission = None  # nothing emits: no emissive sampling
+        normals = None
+        if self.corner_normals is not None:
+            normals = np.asarray(self.corner_normals, dtype=np.float32)
+            if normals.shape != (len(t), 3, 3) or not np.isfinite(normals).all():
+                raise InputError("corner normals must be a finite (T, 3, 3) array")
+
+        e1 = v[t[:, 1]] - v[t[:, 0]]
+        e2 = v[t[:, 2]] - v[t[:, 0]]
+        cr = np.cross(e1, e2)
+        twice_area = np.linalg.norm(cr, axis=1)
+        extent = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
+        degenerate = ~(twice_area > (1e-12 * max(extent, 1e-30)) ** 2)
+        if degenerate.all():
+            raise InputError("every triangle of the scene has zero area: nothing can be lit or shaded")
+        if degenerate.any():
+            warnings.warn(f"{int(degenerate.sum())} zero-area triangles ignored", stacklevel=2)
+            keep = ~degenerate
+            t, albedo, cr, twice_area = t[keep], albedo[keep], cr[keep], twice_area[keep]
+            emission = None if emission is None else emission[keep]
+            normals = None if normals is None else normals[keep]
+        if normals is not None:
+            lengths = np.linalg.norm(normals, axis=2, keepdims=True)
+            normals = np.where(lengths > 0, normals / np.maximum(lengths, 1e-30), 0).astype(np.float32)
+
+        self.vertices, self.triangles, self.albedo = v, t, albedo
+        self.emission, self.corner_normals = emission, normals
+        self.face_normals = cr / twice_area[:, None]
+        self.areas = 0.5 * twice_area
+        for light in self.lights:
+            light.validate()
+        if not any(light.power_weight() > 0 for light in self.lights) and emission is None:
+            raise InputError("the scene has no light: add a lamp or an emissive material")
+        if self.camera is not None:
+            self.camera.validate()
+        return self
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.vertices.min(axis=0), self.vertices.max(axis=0)
+
+    @property
+    def diagonal(self) -> float:
+        lo, hi = self.bounds
+        return float(np.linalg.norm(hi - lo))
+
+    @property
+    def ray_eps(self) -> float:
+        """Offset of ray origins off surfaces. embreex casts from tnear = 0 in
+        float32, so the offset must clear both the scene's scale (1e-5 of its
+        diagonal) and float32 rounding at these coordinates (8 ulps of the
+        largest one)."""
+        lo, hi = self.bounds
+        far = float(max(np.abs(lo).max(), np.abs(hi).max()))
+        return 1e-5 * self.diagonal + far * 2.0 ** -20
+
+    def shading_normals(self, prim: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Unit shading normals at barycentric (u, v) of triangles prim: the
+        corner normals interpolated where there are any, else the face normal."""
+        if self.corner_normals is None:
+            return self.face_normals[prim]
+        c = self.corner_normals[prim].astype(np.float64)
+        w0 = (1.0 - u - v)[:, None]
+        n = w0 * c[:, 0] + u[:, None] * c[:, 1] + v[:, None] * c[:, 2]
+        length = np.linalg.norm(n, axis=1, keepdims=True)
+        ok = length[:, 0] > 1e-12
+        return np.where(ok[:, None], n / np.maximum(length, 1e-30), self.face_normals[prim])
+
+    def surface_points(self, prim: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Positions at barycentric (u, v), in float64 from the vertices (more
+        exact than origin + t * direction in float32)."""
+        tri = self.triangles[prim]
+        p0 = self.vertices[tri[:, 0]]
+        return p0 + u[:, None] * (self.vertices[tri[:, 1]] - p0) + v[:, None] * (self.vertices[tri[:, 2]] - p0)
+
+
+def _per_triangle(values, count: int, name: str) -> np.ndarray:
+    a = np.asarray(values, dtype=np.float32)
+    if a.shape == (3,):
+        a = np.broadcast_to(a, (count, 3)).copy()
+    if a.shape != (count, 3):
+        raise InputError(f"{name} must be one RGB value per triangle, shape ({count}, 3), got {a.shape}")
+    if not np.isfinite(a).all():
+        raise InputError(f"{name} contains NaN or Inf")
+    return a
