@@ -14,11 +14,11 @@ execute_process(
 find_package(nanobind CONFIG REQUIRED)
 find_package(Threads REQUIRED)
 
-nanobind_add_module(vwspd_native NB_STATIC
+nanobind_add_module(vwspd_native NB_STATIC NOSTRIP
   src/module.cpp src/octree.cpp src/wspd.cpp src/visibility.cpp src/cuts.cpp)
 target_link_libraries(vwspd_native PRIVATE Threads::Threads)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-  target_compile_options(vwspd_native PRIVATE -Wall -Wextra -O3)
+  target_compile_options(vwspd_native PRIVATE -Wall -Wextra -O3 -g)
 endif()
 
 install(TARGETS vwspd_native LIBRARY DESTINATION .)

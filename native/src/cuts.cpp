@@ -4,21 +4,43 @@
 #include <limits>
 
 namespace vwspd {
-namespace {
+void ShadowRays::reserve(size_t n) {
+    count = 0;
+    if (n <= capacity) return;
+    capacity = std::max(n, capacity + capacity / 2);
+    org.reset(new float[3 * capacity]);  // uninitialised: zero-filling costs as much as the rays
+    dir.reset(new float[3 * capacity]);
+    tfar.reset(new float[capacity]);
+    contrib.reset(new float[3 * capacity]);
+    point.reset(new int32_t[capacity]);
+}
 
-void push_ray(ShadowRays &out, const Vec3 &p, const Vec3 &np, const Vec3 &dir, double dist,
-              double eps, const double c[3], int32_t point) {
+void ShadowRays::grow() {
+    const size_t keep = count;
+    ShadowRays bigger;
+    bigger.reserve(std::max<size_t>(1 << 16, 2 * capacity));
+    std::copy_n(org.get(), 3 * keep, bigger.org.get());
+    std::copy_n(dir.get(), 3 * keep, bigger.dir.get());
+    std::copy_n(tfar.get(), keep, bigger.tfar.get());
+    std::copy_n(contrib.get(), 3 * keep, bigger.contrib.get());
+    std::copy_n(point.get(), keep, bigger.point.get());
+    *this = bigger;
+    count = keep;
+}
+
+void ShadowRays::push(const Vec3 &p, const Vec3 &np, const Vec3 &d, double dist, double eps,
+                      const double c[3], int32_t pt) {
     // Leave both surfaces by eps: the origin along the shading normal, the end
     // short of the light by the same amount.
     const Vec3 o = p + np * eps;
-    out.org.insert(out.org.end(), {float(o.x), float(o.y), float(o.z)});
-    out.dir.insert(out.dir.end(), {float(dir.x), float(dir.y), float(dir.z)});
-    out.tfar.push_back(float(std::max(dist - 2 * eps, 0.0)));
-    out.contrib.insert(out.contrib.end(), {float(c[0]), float(c[1]), float(c[2])});
-    out.point.push_back(point);
+    const size_t k = count++;
+    float *po = org.get() + 3 * k, *pd = dir.get() + 3 * k, *pc = contrib.get() + 3 * k;
+    po[0] = float(o.x), po[1] = float(o.y), po[2] = float(o.z);
+    pd[0] = float(d.x), pd[1] = float(d.y), pd[2] = float(d.z);
+    pc[0] = float(c[0]), pc[1] = float(c[1]), pc[2] = float(c[2]);
+    tfar[k] = float(std::max(dist - 2 * eps, 0.0));
+    point[k] = pt;
 }
-
-}  // namespace
 
 bool contribution(const Vec3 &p, const Vec3 &np, const Vec3 &x, const Vec3 &nx,
                   const float *intensity, double clamp, double out[3], Vec3 &dir,
@@ -68,54 +90,31 @@ int32_t nearest_leaf(const Octree &t, const Vec3 &p, const Vec3 &np) {
     return best[0] >= 0 ? best[0] : best[1];
 }
 
-void extract_cut(const Octree &t, const PairsCSR &pairs, const Vec3 &p, const Vec3 &np,
-                 double epsilon, std::vector<int32_t> &stack, std::vector<int32_t> &out) {
-    out.clear();
-    stack.clear();
-    const int32_t leaf = nearest_leaf(t, p, np);
-    const Vec3 s = t.ball_center(leaf);
-    const double d_ps = length(p - s);
-    out.push_back(leaf);  // zeta_s covers S \ {s}: s itself (its bucket) is ours
-    for (int32_t a = leaf; a >= 0; a = t.parent[a])
-        for (int64_t k = pairs.offsets[a]; k < pairs.offsets[a + 1]; ++k)
-            stack.push_back(pairs.targets[size_t(k)]);
-    while (!stack.empty()) {
-        const int32_t c = stack.back();
-        stack.pop_back();
-        const Vec3 cc = t.ball_center(c);
-        const double r = t.radius[c];
-        const bool far_from_s = length(s - cc) - r >= d_ps;
-        const bool separated = epsilon * (length(p - cc) - r) > r;
-        if (t.is_leaf(c) || (far_from_s && separated)) {
-            out.push_back(c);
-            continue;
-        }
-        const int32_t c0 = t.first_child[c];
-        for (int32_t k = t.child_count[c] - 1; k >= 0; --k) stack.push_back(c0 + k);
-    }
-}
-
 void cut_rays(const Octree &t, const PairsCSR &pairs, const double *p, const float *np,
               int32_t m, const ShadeParams &sp, ShadowRays &out, int32_t *clusters) {
-    std::vector<int32_t> stack, cut;
+    std::vector<int32_t> stack;
+    out.reserve(out.capacity);  // keep the storage of the last tile, grow when needed
     for (int32_t i = 0; i < m; ++i) {
         const Vec3 x = load3(p + 3 * size_t(i)), n = load3(np + 3 * size_t(i));
-        extract_cut(t, pairs, x, n, sp.epsilon, stack, cut);
-        clusters[i] = int32_t(cut.size());
-        for (int32_t c : cut) {
-            const int32_t r = t.rep[c];
+        int32_t count = 0;
+        extract_cut(t, pairs, x, n, sp.epsilon, stack, [&](int32_t, const HotNode &h) {
+            ++count;
             double val[3], dist;
             Vec3 dir;
-            if (contribution(x, n, t.vpl_pos(r), t.vpl_nrm(r), &t.intensity[3 * size_t(c)],
-                             sp.clamp_distance, val, dir, dist))
-                push_ray(out, x, n, dir, dist, sp.ray_eps, val, i);
-        }
+            if (contribution(x, n, load3(h.rep_pos), load3(h.rep_nrm), h.intensity,
+                             sp.clamp_distance, val, dir, dist)) {
+                if (out.count == out.capacity) out.grow();
+                out.push(x, n, dir, dist, sp.ray_eps, val, i);
+            }
+        });
+        clusters[i] = count;
     }
 }
 
 void naive_rays(const double *vpos, const float *vnrm, const float *vpow, int32_t n,
                 const double *p, const float *np, int32_t m, const ShadeParams &sp,
                 ShadowRays &out) {
+    out.reserve(size_t(n) * size_t(m));
     for (int32_t i = 0; i < m; ++i) {
         const Vec3 x = load3(p + 3 * size_t(i)), nx = load3(np + 3 * size_t(i));
         for (int32_t s = 0; s < n; ++s) {
@@ -123,16 +122,17 @@ void naive_rays(const double *vpos, const float *vnrm, const float *vpow, int32_
             Vec3 dir;
             if (contribution(x, nx, load3(vpos + 3 * size_t(s)), load3(vnrm + 3 * size_t(s)),
                              vpow + 3 * size_t(s), sp.clamp_distance, val, dir, dist))
-                push_ray(out, x, nx, dir, dist, sp.ray_eps, val, i);
+                out.push(x, nx, dir, dist, sp.ray_eps, val, i);
         }
     }
 }
 
-void accumulate(const ShadowRays &rays, const uint8_t *occluded, double *out) {
-    for (size_t k = 0; k < rays.size(); ++k) {
-        if (occluded[k]) continue;
-        double *o = out + 3 * size_t(rays.point[k]);
-        for (int c = 0; c < 3; ++c) o[c] += rays.contrib[3 * k + c];
+void accumulate(const int32_t *point, const float *contrib, const uint8_t *occluded, size_t k,
+                double *out) {
+    for (size_t i = 0; i < k; ++i) {
+        if (occluded[i]) continue;
+        double *o = out + 3 * size_t(point[i]);
+        for (int c = 0; c < 3; ++c) o[c] += contrib[3 * i + c];
     }
 }
 

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "octree.hpp"
@@ -17,11 +18,20 @@ struct ShadeParams {
     double clamp_distance = 0; // contributions use 1 / max(d, clamp)^2
 };
 
-// Shadow rays with the unoccluded contribution each would add to its point.
+// Shadow rays with the unoccluded contribution each would add to its point:
+// a scratch buffer that a worker thread reuses from tile to tile, so the
+// arrays are allocated (and page-faulted) once, not per tile.  reserve() keeps
+// the storage when it is big enough; arrays handed out before a reallocation
+// stay valid (shared ownership).  size() rays are valid.
 struct ShadowRays {
-    std::vector<float> org, dir, tfar, contrib;  // org, dir, contrib: 3 per ray
-    std::vector<int32_t> point;
-    size_t size() const { return point.size(); }
+    std::shared_ptr<float[]> org, dir, tfar, contrib;  // org, dir, contrib: 3 per ray
+    std::shared_ptr<int32_t[]> point;
+    size_t count = 0, capacity = 0;
+    size_t size() const { return count; }
+    void reserve(size_t n);  // also resets count to 0
+    void grow();             // doubles the storage, keeping the rays
+    void push(const Vec3 &p, const Vec3 &np, const Vec3 &dir, double dist, double eps,
+              const double c[3], int32_t pt);
 };
 
 // One VPL's (or cluster representative's) contribution to the Diffuse
@@ -42,9 +52,33 @@ int32_t nearest_leaf(const Octree &t, const Vec3 &p, const Vec3 &np);
 // from that leaf to the root, every B in pairs(A), refined into its children
 // until it is both at least as far from s as p is (the paper's rule) and
 // well separated from p itself (d(p, b(C)) > r(C) / eps).  Leaves are taken
-// as they are.
+// as they are.  emit(node, hot) is called once per cluster.
+template <class Emit>
 void extract_cut(const Octree &t, const PairsCSR &pairs, const Vec3 &p, const Vec3 &np,
-                 double epsilon, std::vector<int32_t> &stack, std::vector<int32_t> &out);
+                 double epsilon, std::vector<int32_t> &stack, Emit &&emit) {
+    stack.clear();
+    const int32_t leaf = nearest_leaf(t, p, np);
+    const HotNode &lh = t.hot[size_t(leaf)];
+    const Vec3 s = load3(lh.center);
+    const double d_ps = length(p - s);
+    emit(leaf, lh);  // zeta_s covers S \ {s}: s itself (its bucket) is ours
+    for (int32_t a = leaf; a >= 0; a = t.parent[a])
+        for (int64_t k = pairs.offsets[a]; k < pairs.offsets[a + 1]; ++k)
+            stack.push_back(pairs.targets[size_t(k)]);
+    while (!stack.empty()) {
+        const int32_t c = stack.back();
+        stack.pop_back();
+        const HotNode &h = t.hot[size_t(c)];
+        const Vec3 cc = load3(h.center);
+        const double r = h.radius;
+        if (h.first_child < 0 ||
+            (length(s - cc) - r >= d_ps && epsilon * (length(p - cc) - r) > r)) {
+            emit(c, h);
+            continue;
+        }
+        for (int32_t k = h.child_count - 1; k >= 0; --k) stack.push_back(h.first_child + k);
+    }
+}
 
 // Shadow rays of zeta_p for points [0, m).  clusters[i] receives |zeta_p|.
 void cut_rays(const Octree &t, const PairsCSR &pairs, const double *p, const float *np,
@@ -55,7 +89,8 @@ void naive_rays(const double *vpos, const float *vnrm, const float *vpow, int32_
                 const double *p, const float *np, int32_t m, const ShadeParams &sp,
                 ShadowRays &out);
 
-// out[point[i]] += contrib[i] where the ray was not occluded.
-void accumulate(const ShadowRays &rays, const uint8_t *occluded, double *out);
+// out[point[i]] += contrib[i] where the ray was not occluded (k rays).
+void accumulate(const int32_t *point, const float *contrib, const uint8_t *occluded, size_t k,
+                double *out);
 
 }  // namespace vwspd

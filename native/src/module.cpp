@@ -7,6 +7,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 
+#include <memory>
 #include <optional>
 #include <thread>
 
@@ -31,6 +32,14 @@ Out<T> to_numpy(std::vector<T> &&v, std::initializer_list<size_t> shape) {
     auto *heap = new std::vector<T>(std::move(v));
     nb::capsule owner(heap, [](void *p) noexcept { delete static_cast<std::vector<T> *>(p); });
     return Out<T>(heap->data(), shape, owner);
+}
+
+// A view of the first rows of a shared array; the view keeps the storage alive.
+template <class T>
+Out<T> view_numpy(const std::shared_ptr<T[]> &v, std::initializer_list<size_t> shape) {
+    auto *keep = new std::shared_ptr<T[]>(v);
+    nb::capsule owner(keep, [](void *p) noexcept { delete static_cast<std::shared_ptr<T[]> *>(p); });
+    return Out<T>(v.get(), shape, owner);
 }
 
 template <class T>
@@ -95,11 +104,12 @@ Points shading_points(const In<double> &p, const In<float> &n) {
     return {p.data(), n.data(), int32_t(m)};
 }
 
-nb::tuple rays_to_python(ShadowRays &&r) {
-    const size_t k = r.size();
-    return nb::make_tuple(to_numpy(std::move(r.org), {k, 3}), to_numpy(std::move(r.dir), {k, 3}),
-                          to_numpy(std::move(r.tfar), {k}), to_numpy(std::move(r.contrib), {k, 3}),
-                          to_numpy(std::move(r.point), {k}));
+// (origins, directions, tfar, contributions, point index) of the buffer's rays.
+nb::tuple rays_to_python(const ShadowRays &r) {
+    const size_t k = r.size();  // the storage may be longer: the shapes say k
+    return nb::make_tuple(view_numpy(r.org, {k, 3}), view_numpy(r.dir, {k, 3}),
+                          view_numpy(r.tfar, {k}), view_numpy(r.contrib, {k, 3}),
+                          view_numpy(r.point, {k}));
 }
 
 }  // namespace
@@ -118,22 +128,29 @@ struct Structure {
     }
 };
 
+// The visibility wavefront over the directions [begin, end) of a structure's
+// candidates.  While one lives, the candidates cannot be released.
 class Visibility {
 public:
-    Visibility(Structure &s, int spv, uint64_t seed, double ray_eps)
-        : s_(s), b_(s.tree, s.candidates, spv, seed, check_ray_eps(ray_eps)) {
+    Visibility(Structure &s, int spv, uint64_t seed, double ray_eps, size_t begin, size_t end)
+        : s_(s) {
+        if (spv < 0) throw InputError("spv must be >= 0");
+        if (!(ray_eps >= 0 && std::isfinite(ray_eps))) throw InputError("ray_eps must be finite and >= 0");
+        const size_t dirs = 2 * s.candidates.size();
+        if (end == size_t(-1)) end = dirs;
+        if (begin > end || end > dirs)
+            throw InputError("the direction range must lie in [0, " + std::to_string(dirs) + "]");
+        if (spv > 0 && s.tree.shade_radius.empty())
+            throw InputError("call Structure.prepare_visibility() before building visibility");
+        b_ = std::make_unique<VisibilityBuilder>(s.tree, s.candidates, spv, seed, ray_eps, begin, end);
         ++s_.visibility_users;
     }
     ~Visibility() { --s_.visibility_users; }
-    static double check_ray_eps(double e) {
-        if (!(e >= 0 && std::isfinite(e))) throw InputError("ray_eps must be finite and >= 0");
-        return e;
-    }
-    VisibilityBuilder &builder() { return b_; }
-    Structure &s_;
+    VisibilityBuilder &builder() { return *b_; }
 
 private:
-    VisibilityBuilder b_;
+    Structure &s_;
+    std::unique_ptr<VisibilityBuilder> b_;
 };
 
 NB_MODULE(vwspd_native, m) {
@@ -186,6 +203,17 @@ NB_MODULE(vwspd_native, m) {
             "accepted"_a.none(),
             "Decides pairs(A) from the candidates: None keeps both directions of every "
             "candidate (geometric WSPD), else two flags per candidate.")
+        .def(
+            "prepare_visibility",
+            [](Structure &s, double leaf_scale, int threads) {
+                if (!(leaf_scale > 0 && std::isfinite(leaf_scale)))
+                    throw InputError("leaf_scale must be finite and > 0");
+                nb::gil_scoped_release release;
+                compute_shading_radii(s.tree, leaf_scale, thread_count(threads));
+            },
+            "leaf_scale"_a = 1.0, "threads"_a = 0,
+            "Shading radii of the nodes for the visibility step: a leaf gets leaf_scale "
+            "times the distance to its nearest other VPL.")
         .def("release_candidates",
              [](Structure &s) {
                  if (s.visibility_users)
@@ -243,11 +271,11 @@ NB_MODULE(vwspd_native, m) {
                 std::vector<int32_t> nodes;
                 {
                     nb::gil_scoped_release release;
-                    std::vector<int32_t> stack, cut;
+                    std::vector<int32_t> stack;
                     for (int32_t i = 0; i < pts.m; ++i) {
                         extract_cut(s.tree, s.pairs, load3(pts.p + 3 * size_t(i)),
-                                    load3(pts.n + 3 * size_t(i)), s.epsilon, stack, cut);
-                        nodes.insert(nodes.end(), cut.begin(), cut.end());
+                                    load3(pts.n + 3 * size_t(i)), s.epsilon, stack,
+                                    [&](int32_t c, const HotNode &) { nodes.push_back(c); });
                         offsets[size_t(i) + 1] = int64_t(nodes.size());
                     }
                 }
@@ -259,27 +287,33 @@ NB_MODULE(vwspd_native, m) {
         .def(
             "cut_rays",
             [](const Structure &s, In<double> points, In<float> normals, double ray_eps,
-               double clamp_distance) {
+               double clamp_distance, ShadowRays *buffer) {
                 s.require_pairs();
                 const Points pts = shading_points(points, normals);
                 const ShadeParams sp = shade_params(s.epsilon, ray_eps, clamp_distance);
-                ShadowRays rays;
+                ShadowRays local;
+                ShadowRays &rays = buffer ? *buffer : local;
                 std::vector<int32_t> clusters(size_t(pts.m));
                 {
                     nb::gil_scoped_release release;
                     cut_rays(s.tree, s.pairs, pts.p, pts.n, pts.m, sp, rays, clusters.data());
                 }
-                nb::tuple r = rays_to_python(std::move(rays));
+                nb::tuple r = rays_to_python(rays);
                 return nb::make_tuple(r[0], r[1], r[2], r[3], r[4],
                                       to_numpy(std::move(clusters), {size_t(pts.m)}));
             },
-            "points"_a, "normals"_a, "ray_eps"_a, "clamp_distance"_a,
+            "points"_a, "normals"_a, "ray_eps"_a, "clamp_distance"_a, "buffer"_a.none() = nb::none(),
             "Shadow rays of zeta_p for every point: (origins, directions, tfar, "
-            "contributions, point index, clusters per point).");
+            "contributions, point index, clusters per point).  With a RayBuffer the "
+            "arrays are views of its storage, reused by the next call on it.");
+
+    nb::class_<ShadowRays>(m, "RayBuffer", "Scratch storage for the shadow rays of one worker thread.")
+        .def(nb::init<>())
+        .def_prop_ro("capacity", [](const ShadowRays &r) { return r.capacity; });
 
     nb::class_<Visibility>(m, "Visibility")
-        .def(nb::init<Structure &, int, uint64_t, double>(), "structure"_a, "spv"_a,
-             "seed"_a = 0, "ray_eps"_a, nb::keep_alive<1, 2>(),
+        .def(nb::init<Structure &, int, uint64_t, double, size_t, size_t>(), "structure"_a, "spv"_a,
+             "seed"_a = 0, "ray_eps"_a, "begin"_a = 0, "end"_a = size_t(-1), nb::keep_alive<1, 2>(),
              "The visibility wavefront of §4.2 over the structure's candidates.")
         .def("next_round",
              [](Visibility &v) -> nb::object {
@@ -312,7 +346,7 @@ NB_MODULE(vwspd_native, m) {
     m.def(
         "naive_rays",
         [](In<double> vpos, In<float> vnrm, In<float> vpow, In<double> points, In<float> normals,
-           double ray_eps, double clamp_distance) {
+           double ray_eps, double clamp_distance, ShadowRays *buffer) {
             const size_t n = rows3(vpos, "vpl positions");
             if (rows3(vnrm, "vpl normals") != n || rows3(vpow, "vpl power") != n)
                 throw InputError("vpl positions, normals and power must have the same length");
@@ -321,16 +355,18 @@ NB_MODULE(vwspd_native, m) {
             check_finite(vpow.data(), 3 * n, "vpl power");
             const Points pts = shading_points(points, normals);
             const ShadeParams sp = shade_params(1.0, ray_eps, clamp_distance);
-            ShadowRays rays;
+            ShadowRays local;
+            ShadowRays &rays = buffer ? *buffer : local;
             {
                 nb::gil_scoped_release release;
                 naive_rays(vpos.data(), vnrm.data(), vpow.data(), int32_t(n), pts.p, pts.n, pts.m,
                            sp, rays);
             }
-            return rays_to_python(std::move(rays));
+            return rays_to_python(rays);
         },
         "vpl_positions"_a, "vpl_normals"_a, "vpl_power"_a, "points"_a, "normals"_a, "ray_eps"_a,
-        "clamp_distance"_a, "Shadow rays from every point to every VPL (the reference).");
+        "clamp_distance"_a, "buffer"_a.none() = nb::none(),
+        "Shadow rays from every point to every VPL (the reference).");
 
     m.def(
         "accumulate",
@@ -345,10 +381,7 @@ NB_MODULE(vwspd_native, m) {
             std::vector<double> out(3 * m, 0.0);
             {
                 nb::gil_scoped_release release;
-                ShadowRays view;  // accumulate() reads only point and contrib
-                view.point.assign(point.data(), point.data() + k);
-                view.contrib.assign(contrib.data(), contrib.data() + 3 * k);
-                accumulate(view, occluded.data(), out.data());
+                accumulate(point.data(), contrib.data(), occluded.data(), k, out.data());
             }
             return to_numpy(std::move(out), {m, 3});
         },

@@ -1,7 +1,10 @@
 #include "octree.hpp"
 
 #include <algorithm>
+#include <atomic>
+#include <limits>
 #include <numeric>
+#include <thread>
 
 namespace vwspd {
 namespace {
@@ -29,15 +32,81 @@ double weight(const float *rgb) { return double(rgb[0]) + double(rgb[1]) + doubl
 
 }  // namespace
 
-double Octree::shading_radius(int32_t i) const {
-    if (!is_leaf(i)) return radius[i];
-    return std::max(radius[i], 0.5 * cube * std::ldexp(1.0, -int(level[i])));
-}
-
 size_t Octree::bytes() const {
     const size_t per_vpl = sizeof(double) * 3 + sizeof(float) * 6 + sizeof(int32_t) * 2;
     const size_t per_node = sizeof(int32_t) * 5 + 2 + sizeof(double) * 4 + sizeof(float) * 3;
-    return size_t(n) * per_vpl + size_t(nodes()) * per_node;
+    return size_t(n) * per_vpl + size_t(nodes()) * per_node + shade_radius.size() * sizeof(float) +
+           hot.size() * sizeof(HotNode);
+}
+
+void Octree::pack_hot() {
+    hot.resize(size_t(nodes()));
+    for (int32_t i = 0; i < nodes(); ++i) {
+        HotNode &h = hot[size_t(i)];
+        const size_t r = size_t(rep[i]);
+        h.radius = radius[i];
+        h.first_child = first_child[i];
+        h.child_count = child_count[i];
+        for (int k = 0; k < 3; ++k) {
+            h.center[k] = center[3 * size_t(i) + k];
+            h.rep_pos[k] = pos[3 * r + k];
+            h.rep_nrm[k] = nrm[3 * r + k];
+            h.intensity[k] = intensity[3 * size_t(i) + k];
+        }
+    }
+}
+
+namespace {
+
+// Distance from leaf to the nearest other leaf centre (0 when it is alone).
+double nearest_other_leaf(const Octree &t, int32_t leaf) {
+    const Vec3 p = t.ball_center(leaf);
+    double best = std::numeric_limits<double>::infinity();
+    int32_t stack[8 * (kMortonLevels + 2)];
+    int top = 0;
+    stack[top++] = 0;
+    while (top > 0) {
+        const int32_t i = stack[--top];
+        const double lower = std::max(0.0, length(p - t.ball_center(i)) - t.radius[i]);
+        if (lower >= best) continue;
+        if (t.is_leaf(i)) {
+            if (i != leaf) best = std::min(best, length(p - t.ball_center(i)));
+            continue;
+        }
+        const int32_t c0 = t.first_child[i], k = t.child_count[i];
+        std::pair<double, int32_t> kids[8];
+        for (int32_t c = 0; c < k; ++c) kids[c] = {length(p - t.ball_center(c0 + c)), c0 + c};
+        std::sort(kids, kids + k, [](auto &a, auto &b) { return a.first > b.first; });
+        for (int32_t c = 0; c < k; ++c) stack[top++] = kids[c].second;
+    }
+    return std::isfinite(best) ? best : 0.0;
+}
+
+}  // namespace
+
+void compute_shading_radii(Octree &t, double scale, int threads) {
+    const int32_t m = t.nodes();
+    std::vector<float> r(m, 0.0f);
+    std::atomic<int32_t> next{0};
+    auto work = [&] {
+        for (int32_t i; (i = next.fetch_add(1024)) < m;)
+            for (int32_t k = i; k < std::min(m, i + 1024); ++k)
+                if (t.is_leaf(k))
+                    r[k] = float(std::max(t.radius[k], scale * nearest_other_leaf(t, k)));
+    };
+    std::vector<std::thread> pool;
+    for (int k = 1; k < threads; ++k) pool.emplace_back(work);
+    work();
+    for (auto &th : pool) th.join();
+    for (int32_t i = m - 1; i >= 0; --i) {
+        if (t.is_leaf(i)) continue;
+        double ri = t.radius[i];
+        const Vec3 c = t.ball_center(i);
+        for (int32_t k = t.first_child[i]; k < t.first_child[i] + t.child_count[i]; ++k)
+            ri = std::max(ri, length(t.ball_center(k) - c) + double(r[k]));
+        r[i] = float(ri * (1.0 + 1e-6));  // round up: the ball must hold its children's
+    }
+    t.shade_radius.swap(r);
 }
 
 Octree build_octree(const double *pos, const float *nrm, const float *power, int32_t n,
@@ -192,6 +261,7 @@ Octree build_octree(const double *pos, const float *nrm, const float *power, int
         }
         t.radius[i] = std::sqrt(r2);
     }
+    t.pack_hot();
     return t;
 }
 

@@ -23,6 +23,19 @@ namespace vwspd {
 
 constexpr int kMortonLevels = 21;
 
+// What rendering reads of a node, packed together (two cache lines) because
+// cut extraction visits nodes in random order: the bounding ball, the
+// children, and the representative light with the cluster's intensity.
+struct HotNode {
+    double center[3];
+    double radius;
+    int32_t first_child;  // -1 for a leaf
+    int32_t child_count;
+    double rep_pos[3];
+    float rep_nrm[3];
+    float intensity[3];
+};
+
 struct Octree {
     // VPLs, in Morton order.
     int32_t n = 0;
@@ -42,6 +55,7 @@ struct Octree {
     std::vector<double> center;        // 3 per node: centre of the bounding ball
     std::vector<double> radius;        // radius of the bounding ball (exact over the points)
     std::vector<float> intensity;      // 3 per node: summed power
+    std::vector<HotNode> hot;          // per node: a packed copy for the renderer
 
     Vec3 origin;        // min corner of the root cube
     double cube = 0;    // side of the root cube
@@ -52,16 +66,28 @@ struct Octree {
     Vec3 vpl_pos(int32_t s) const { return load3(&pos[3 * size_t(s)]); }
     Vec3 vpl_nrm(int32_t s) const { return load3(&nrm[3 * size_t(s)]); }
 
-    // Radius of a node seen as a *shading* node (§4.2).  The paper says a leaf
-    // cannot have radius 0 there but leaves the value open.  We give a leaf the
-    // ball inscribed in its cell of the uncompressed octree: half the side of
-    // the largest cube around it that holds no other VPL.  It follows the
-    // local VPL density (isolated VPLs stand for a wide area of shading
-    // points), it is scale-free, and it costs nothing to store.
-    double shading_radius(int32_t i) const;
+    // Radius of a node seen as a *shading* node (§4.2), once computed by
+    // compute_shading_radii(); the geometric radius before that.
+    std::vector<float> shade_radius;
+    double shading_radius(int32_t i) const {
+        return shade_radius.empty() ? radius[i] : double(shade_radius[i]);
+    }
 
     size_t bytes() const;
+    void pack_hot();  // fills hot[] from the arrays above
 };
+
+// Radii of the nodes as shading nodes.  The paper says a leaf cannot have
+// radius 0 there but leaves its value open.  A shading node stands for the
+// shading points whose nearest VPL it holds, i.e. the union of its VPLs'
+// Voronoi cells on the surfaces; its ball must hold them, or the visibility
+// samples test another place than the one shaded (measured: with leaves of
+// half their octree cell, nearly all the light V-WSPD lost was in pairs of the
+// leaf and its first ancestors, for points outside those balls).  So a leaf
+// gets scale x the distance to its nearest other VPL (the extent of its
+// Voronoi cell), and an internal node the ball around its centre that holds
+// its children's shading balls.
+void compute_shading_radii(Octree &t, double scale, int threads);
 
 // Builds the octree.  pos/nrm/power are n x 3, row major; n >= 1.
 Octree build_octree(const double *pos, const float *nrm, const float *power, int32_t n,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import resource
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -26,7 +27,7 @@ from .structure import BuildStats, build_structure
 from .vpl import VPLSet, trace_vpls
 
 METHODS = ("naive", "wspd", "vwspd")
-RAYS_PER_TILE = 1 << 19
+RAYS_PER_TILE = 1 << 18
 
 
 @dataclasses.dataclass
@@ -118,20 +119,24 @@ class Shader:
         if self.method == "naive":
             tile = max(1, RAYS_PER_TILE // len(self.vpls))
         else:
-            tile = 1024
+            tile = 512
         tiles = [(lo, min(lo + tile, m)) for lo in range(0, m, tile)]
         done = 0
+        local = threading.local()  # one reusable ray buffer per worker thread
 
         def run(lohi):
             lo, hi = lohi
+            buf = getattr(local, "buffer", None)
+            if buf is None:
+                buf = local.buffer = vwspd_native.RayBuffer()
             if self.method == "naive":
                 v = self.vpls
                 org, dirs, tfar, contrib, point = vwspd_native.naive_rays(
-                    v.positions, v.normals, v.power, points[lo:hi], normals[lo:hi], self.ray_eps, self.clamp)
+                    v.positions, v.normals, v.power, points[lo:hi], normals[lo:hi], self.ray_eps, self.clamp, buf)
                 clusters = len(tfar)
             else:
                 org, dirs, tfar, contrib, point, per_point = self.structure.cut_rays(
-                    points[lo:hi], normals[lo:hi], self.ray_eps, self.clamp)
+                    points[lo:hi], normals[lo:hi], self.ray_eps, self.clamp, buf)
                 clusters = int(per_point.sum())
             occluded = self.rays.occluded_serial(org, dirs, tfar)
             return lo, hi, vwspd_native.accumulate(point, contrib, occluded, hi - lo), len(tfar), clusters

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import vwspd_native
@@ -11,6 +12,12 @@ import vwspd_native
 from .errors import InputError
 from .rays import RayService
 from .vpl import VPLSet
+
+
+# A leaf shading node's radius, in distances to its nearest other VPL (see
+# compute_shading_radii in native/src/octree.hpp for why and what was measured).
+LEAF_SCALE = 1.0
+CHUNK = 1 << 20  # directions per visibility job
 
 
 @dataclasses.dataclass
@@ -48,18 +55,30 @@ def build_structure(vpls: VPLSet, epsilon: float, spv: int, seed: int, rays: Ray
     else:
         t1 = time.perf_counter()
         ray_t0 = rays.seconds
-        vis = vwspd_native.Visibility(s, spv, seed=seed, ray_eps=ray_eps)
-        while (batch := vis.next_round()) is not None:
-            org, dirs, tfar = batch
-            vis.consume(rays.occluded(org, dirs, tfar))
-            if progress:
-                progress("visibility", min(vis.rounds / spv, 1.0))
-        s.set_pairs(vis.accepted())
+        s.prepare_visibility(LEAF_SCALE, threads=rays.threads)
+        directions = 2 * s.candidate_count
+        chunks = [(lo, min(lo + CHUNK, directions)) for lo in range(0, directions, CHUNK)]
+
+        def run(lohi):
+            # A chunk of directions goes through all its rounds on one worker:
+            # chunks are independent, so the native emission of one overlaps
+            # the rays of another.
+            vis = vwspd_native.Visibility(s, spv, seed=seed, ray_eps=ray_eps, begin=lohi[0], end=lohi[1])
+            while (batch := vis.next_round()) is not None:
+                vis.consume(rays.occluded_serial(*batch))
+            return vis.accepted(), vis.rays_cast, vis.rounds
+
+        accepted = []
+        with ThreadPoolExecutor(rays.threads, thread_name_prefix="vwspd-vis") as pool:
+            for k, (flags, cast, rounds) in enumerate(pool.map(run, chunks)):
+                accepted.append(flags)
+                stats.visibility_rays += cast
+                stats.visibility_rounds = max(stats.visibility_rounds, rounds)
+                if progress:
+                    progress("visibility", (k + 1) / len(chunks))
+        s.set_pairs(np.concatenate(accepted) if accepted else np.zeros(0, np.uint8))
         stats.visibility_seconds = time.perf_counter() - t1
         stats.visibility_ray_seconds = rays.seconds - ray_t0
-        stats.visibility_rays = vis.rays_cast
-        stats.visibility_rounds = vis.rounds
-        del vis
     s.release_candidates()
     stats.build_seconds = time.perf_counter() - t0
     stats.pairs = s.pair_count

@@ -101,7 +101,8 @@ def trace_vpls(scene: Scene, rays: RayService, count: int, seed: int = 0, progre
     emitters = Emitters(scene)
     eps = scene.ray_eps
     chunks: list[tuple] = []
-    made, paths, batch = 0, 0, min(max(count // 2, 1024), 1 << 18)
+    # A small first batch measures VPLs per path; later batches aim at the rest.
+    made, paths, batch = 0, 0, min(max(count // 8, 1024), 1 << 16)
     max_paths = 64 * count + 65536
     while made < count and paths < max_paths:
         o, d, flux = emitters.sample(batch, rng)
@@ -144,7 +145,7 @@ def trace_vpls(scene: Scene, rays: RayService, count: int, seed: int = 0, progre
             break
         if made:
             per_path = made / paths
-            batch = int(min(max((count - made) / per_path * 1.05, 256), 1 << 18))
+            batch = int(min(max((count - made) / per_path, 256), 1 << 18))
     if made == 0:
         return VPLSet(np.zeros((0, 3)), np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32),
                       np.zeros(0, np.uint8), paths)
