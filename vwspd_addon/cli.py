@@ -107,9 +107,16 @@ def _summary(s: dict) -> str:
             f"{s['pairs']} pairs, {s['bytes_per_vpl']:.0f} B/VPL, peak {s['peak_rss_mb']:.0f} MB -> {s['out']}")
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    sys.stderr.write(f"vwspd: warning: {message}\n")
+
+
 def main(argv=None) -> int:
+    import warnings
+
     from .core.errors import InputError
 
+    warnings.showwarning = _one_line_warning
     args = parser().parse_args(argv)
     try:
         if args.command == "bake":

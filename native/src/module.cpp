@@ -243,7 +243,6 @@ NB_MODULE(vwspd_native, m) {
                 d["parent"] = copy_numpy(t.parent, {k});
                 d["first_child"] = copy_numpy(t.first_child, {k});
                 d["child_count"] = copy_numpy(t.child_count, {k});
-                d["level"] = copy_numpy(t.level, {k});
                 d["begin"] = copy_numpy(t.begin, {k});
                 d["end"] = copy_numpy(t.end, {k});
                 d["rep"] = copy_numpy(t.rep, {k});

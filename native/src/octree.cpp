@@ -34,7 +34,7 @@ double weight(const float *rgb) { return double(rgb[0]) + double(rgb[1]) + doubl
 
 size_t Octree::bytes() const {
     const size_t per_vpl = sizeof(double) * 3 + sizeof(float) * 6 + sizeof(int32_t) * 2;
-    const size_t per_node = sizeof(int32_t) * 5 + 2 + sizeof(double) * 4 + sizeof(float) * 3;
+    const size_t per_node = sizeof(int32_t) * 5 + 1 + sizeof(double) * 4 + sizeof(float) * 3;
     return size_t(n) * per_vpl + size_t(nodes()) * per_node + shade_radius.size() * sizeof(float) +
            hot.size() * sizeof(HotNode);
 }
@@ -157,21 +157,19 @@ Octree build_octree(const double *pos, const float *nrm, const float *power, int
     code.shrink_to_fit();
 
     // Topology, breadth first.
-    auto add_node = [&](int32_t par, int32_t b, int32_t e, int lvl) {
+    auto add_node = [&](int32_t par, int32_t b, int32_t e) {
         t.parent.push_back(par);
         t.first_child.push_back(-1);
         t.child_count.push_back(0);
-        t.level.push_back(uint8_t(lvl));
         t.begin.push_back(b);
         t.end.push_back(e);
     };
-    add_node(-1, 0, n, 0);
+    add_node(-1, 0, n);
     for (int32_t i = 0; i < t.nodes(); ++i) {
         const int32_t b = t.begin[i], e = t.end[i];
         if (sorted[b] == sorted[e - 1]) continue;  // one cell: a leaf (bucket if e - b > 1)
         const int lvl = first_differing_level(sorted[b], sorted[e - 1]);
         const int shift = digit_shift(lvl);
-        t.level[i] = uint8_t(lvl);
         t.first_child[i] = t.nodes();
         int32_t start = b;
         while (start < e) {
@@ -180,7 +178,7 @@ Octree build_octree(const double *pos, const float *nrm, const float *power, int
                 std::upper_bound(sorted.begin() + start, sorted.begin() + e, key,
                                  [&](uint64_t k, uint64_t c) { return k < (c >> shift); }) -
                 sorted.begin());
-            add_node(i, start, stop, lvl + 1);
+            add_node(i, start, stop);
             ++t.child_count[i];
             start = stop;
         }

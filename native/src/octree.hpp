@@ -49,7 +49,6 @@ struct Octree {
     std::vector<int32_t> parent;       // -1 for the root
     std::vector<int32_t> first_child;  // -1 for a leaf
     std::vector<uint8_t> child_count;  // 0 for a leaf
-    std::vector<uint8_t> level;        // internal: level it splits at; leaf: level of its cell
     std::vector<int32_t> begin, end;   // range of sorted VPLs
     std::vector<int32_t> rep;          // sorted index of the representative light
     std::vector<double> center;        // 3 per node: centre of the bounding ball

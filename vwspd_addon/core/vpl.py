@@ -11,6 +11,7 @@ Diffuse Direct and is left out.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 
@@ -146,6 +147,9 @@ def trace_vpls(scene: Scene, rays: RayService, count: int, seed: int = 0, progre
         if made:
             per_path = made / paths
             batch = int(min(max((count - made) / per_path, 256), 1 << 18))
+    if made < count:
+        warnings.warn(f"the scene reflects too little light for {count} VPLs: made {made} from {paths} light paths"
+                      + (" (is every albedo 0?)" if made == 0 else ""), stacklevel=2)
     if made == 0:
         return VPLSet(np.zeros((0, 3)), np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32),
                       np.zeros(0, np.uint8), paths)
