@@ -1,4 +1,7 @@
 """EXR files through OpenImageIO: Blender's multilayer naming, exact floats, metadata."""
+import os
+import stat
+
 import numpy as np
 import OpenImageIO as oiio
 
@@ -43,3 +46,10 @@ def test_preview_is_srgb_8bit(tmp_path):
     # The 99th luminance percentile of the lit pixels maps to about 0.8 (sRGB ~231).
     assert px.shape == (4, 4, 3) and 225 <= px[0, 0].max() <= 240
     assert 0 < px[1, 1].max() < px[0, 0].max() and px[2, 2].max() == 0
+
+
+def test_files_get_the_usual_permissions(tmp_path):
+    umask = os.umask(0)
+    os.umask(umask)
+    path = exr.write_pass(str(tmp_path / "a.exr"), np.ones((2, 2, 3), np.float32))
+    assert stat.S_IMODE(os.stat(path).st_mode) == 0o666 & ~umask

@@ -81,6 +81,9 @@ def check_octree(a, points, power):
             assert fc[i] == -1
             assert (a["leaf_of"][b[i]:e[i]] == i).all()
         pts = a["positions"][b[i]:e[i]]
+        np.testing.assert_array_equal(a["box_min"][i], pts.min(0))  # tight AABB
+        np.testing.assert_array_equal(a["box_max"][i], pts.max(0))
+        np.testing.assert_allclose(a["center"][i], 0.5 * (pts.min(0) + pts.max(0)), rtol=1e-15, atol=1e-300)
         dist = np.linalg.norm(pts - a["center"][i], axis=1)
         assert dist.max() <= a["radius"][i] * (1 + 1e-12) + 1e-300
         np.testing.assert_allclose(a["intensity"][i], a["power"][b[i]:e[i]].astype(np.float64).sum(0), rtol=1e-5)

@@ -37,8 +37,8 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--vpls", type=int, default=100_000, help="number of VPLs (default 100000)")
     b.add_argument("--epsilon", type=float, default=0.25, help="WSPD separation in (0, 1] (default 0.25)")
     b.add_argument("--spv", type=int, default=5, help="visibility samples per pair for vwspd (default 5)")
-    b.add_argument("--clamp", type=float, default=1.0,
-                   help="clamping distance in mean VPL spacings, 0 for none (default 1)")
+    b.add_argument("--clamp", type=float, default=4.0,
+                   help="clamping distance in mean VPL spacings, 0 for none (default 4)")
     b.add_argument("--resolution", type=_resolution, default=(512, 512), help="WxH (default 512x512)")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--threads", type=int, default=None, help="worker threads (default: all cores)")

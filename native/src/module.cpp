@@ -246,6 +246,8 @@ NB_MODULE(vwspd_native, m) {
                 d["begin"] = copy_numpy(t.begin, {k});
                 d["end"] = copy_numpy(t.end, {k});
                 d["rep"] = copy_numpy(t.rep, {k});
+                d["box_min"] = copy_numpy(t.box_min, {k, 3});
+                d["box_max"] = copy_numpy(t.box_max, {k, 3});
                 d["center"] = copy_numpy(t.center, {k, 3});
                 d["radius"] = copy_numpy(t.radius, {k});
                 d["intensity"] = copy_numpy(t.intensity, {k, 3});

@@ -34,7 +34,7 @@ double weight(const float *rgb) { return double(rgb[0]) + double(rgb[1]) + doubl
 
 size_t Octree::bytes() const {
     const size_t per_vpl = sizeof(double) * 3 + sizeof(float) * 6 + sizeof(int32_t) * 2;
-    const size_t per_node = sizeof(int32_t) * 5 + 1 + sizeof(double) * 4 + sizeof(float) * 3;
+    const size_t per_node = sizeof(int32_t) * 5 + 1 + sizeof(double) * 10 + sizeof(float) * 3;
     return size_t(n) * per_vpl + size_t(nodes()) * per_node + shade_radius.size() * sizeof(float) +
            hot.size() * sizeof(HotNode);
 }
@@ -186,7 +186,9 @@ Octree build_octree(const double *pos, const float *nrm, const float *power, int
 
     // Attributes, bottom up (children have larger ids than their parent).
     const int32_t m = t.nodes();
-    std::vector<double> bmin(3 * size_t(m)), bmax(3 * size_t(m)), w(m);
+    std::vector<double> &bmin = t.box_min, &bmax = t.box_max, w(m);
+    bmin.resize(3 * size_t(m));
+    bmax.resize(3 * size_t(m));
     t.center.resize(3 * size_t(m));
     t.radius.resize(m);
     t.intensity.resize(3 * size_t(m));

@@ -51,7 +51,8 @@ struct Octree {
     std::vector<uint8_t> child_count;  // 0 for a leaf
     std::vector<int32_t> begin, end;   // range of sorted VPLs
     std::vector<int32_t> rep;          // sorted index of the representative light
-    std::vector<double> center;        // 3 per node: centre of the bounding ball
+    std::vector<double> box_min, box_max;  // 3 per node: tight AABB of the node's VPLs
+    std::vector<double> center;        // 3 per node: centre of the bounding ball (of the AABB)
     std::vector<double> radius;        // radius of the bounding ball (exact over the points)
     std::vector<float> intensity;      // 3 per node: summed power
     std::vector<HotNode> hot;          // per node: a packed copy for the renderer

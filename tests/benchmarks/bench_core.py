@@ -27,7 +27,7 @@ import vwspd_native  # noqa: E402
 from vwspd_addon.core.metrics import lab_rmse, rel_l2  # noqa: E402
 from vwspd_addon.core.procedural import occluded_interior  # noqa: E402
 from vwspd_addon.core.rays import RayService  # noqa: E402
-from vwspd_addon.core.render import Shader, clamp_distance, primary_hits  # noqa: E402
+from vwspd_addon.core.render import Settings, Shader, clamp_distance, primary_hits  # noqa: E402
 from vwspd_addon.core.structure import build_structure  # noqa: E402
 from vwspd_addon.core.vpl import trace_vpls  # noqa: E402
 
@@ -59,7 +59,7 @@ def main(argv=None):
         out["vpl_seconds"] = time.perf_counter() - t
         out["vpl_count"] = len(vpls)
         hits = primary_hits(scene, rays, res, res)
-        clamp = clamp_distance(scene, len(vpls), 1.0)
+        clamp = clamp_distance(scene, len(vpls), Settings().clamp)
         rng = np.random.default_rng(0)
         subset = np.sort(rng.choice(len(hits.pixel), min(args.naive_pixels, len(hits.pixel)), replace=False))
         log(f"{len(vpls)} VPLs; naive on {len(subset)} of {len(hits.pixel)} lit pixels")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import secrets
 
 import numpy as np
 
@@ -42,8 +42,15 @@ def check_writable(path: str) -> str:
 @contextlib.contextmanager
 def _atomic(path: str, suffix: str):
     path = check_writable(path)
-    fd, tmp = tempfile.mkstemp(prefix=".vwspd-", suffix=suffix, dir=os.path.dirname(path))
-    os.close(fd)
+    folder = os.path.dirname(path)
+    # Created like any new file (mode 0666 less the umask), unlike mkstemp's 0600.
+    for _ in range(100):
+        tmp = os.path.join(folder, f".vwspd-{os.getpid()}-{secrets.token_hex(4)}{suffix}")
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            break
+        except FileExistsError:
+            continue
     try:
         yield tmp
         os.replace(tmp, path)

@@ -37,7 +37,7 @@ class Settings:
     epsilon: float = 0.25
     spv: int = 5
     seed: int = 0
-    clamp: float = 1.0      # clamping distance in mean VPL spacings; 0 disables
+    clamp: float = 4.0      # clamping distance in mean VPL spacings; 0 disables
     width: int = 512
     height: int = 512
     threads: int | None = None
