@@ -167,9 +167,21 @@ def ensure_native(py: str) -> None:
         f.write(digest)
 
 
+def ensure_repo_on_path(py: str) -> None:
+    """A .pth file puts this checkout on the venv's path, so that
+    `python -m vwspd_addon` works from any folder."""
+    site = subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    pth = os.path.join(site, "vwspd-checkout.pth")
+    if _stamp(pth) != ROOT:
+        with open(pth, "w") as f:
+            f.write(ROOT + "\n")
+
+
 def env() -> str:
     py = ensure_venv()
     ensure_native(py)
+    ensure_repo_on_path(py)
     return py
 
 

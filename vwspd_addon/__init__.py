@@ -7,3 +7,15 @@ it and is the only code that touches bpy.
 """
 
 __version__ = "0.1.0"
+
+
+def register():
+    from . import registration
+
+    registration.register()
+
+
+def unregister():
+    from . import registration
+
+    registration.unregister()

@@ -32,20 +32,24 @@ def parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     b = sub.add_parser("bake", help="bake the pass of a scene to EXR")
     b.add_argument("scene", nargs="?", default="cornell",
-                   help="a built-in scene: cornell (default) or interior")
-    b.add_argument("--method", default="vwspd", help="naive, wspd or vwspd (default)")
-    b.add_argument("--vpls", type=int, default=100_000, help="number of VPLs (default 100000)")
-    b.add_argument("--epsilon", type=float, default=0.25, help="WSPD separation in (0, 1] (default 0.25)")
-    b.add_argument("--spv", type=int, default=5, help="visibility samples per pair for vwspd (default 5)")
-    b.add_argument("--clamp", type=float, default=4.0,
+                   help="a .blend file, or a built-in scene: cornell (default) or interior")
+    b.add_argument("--method", default=None, help="naive, wspd or vwspd (default: vwspd, or the view layer's)")
+    b.add_argument("--vpls", type=int, default=None, help="number of VPLs (default 100000)")
+    b.add_argument("--epsilon", type=float, default=None, help="WSPD separation in (0, 1] (default 0.25)")
+    b.add_argument("--spv", type=int, default=None, help="visibility samples per pair for vwspd (default 5)")
+    b.add_argument("--clamp", type=float, default=None,
                    help="clamping distance in mean VPL spacings, 0 for none (default 4)")
-    b.add_argument("--resolution", type=_resolution, default=(512, 512), help="WxH (default 512x512)")
-    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--resolution", type=_resolution, default=None,
+                   help="WxH (default 512x512, or the .blend's render resolution)")
+    b.add_argument("--seed", type=int, default=None)
     b.add_argument("--threads", type=int, default=None, help="worker threads (default: all cores)")
-    b.add_argument("--out", default=None, help="output EXR (default out/<scene>_<method>.exr)")
-    b.add_argument("--preview", default=None, help="also write a tone-mapped PNG here")
+    b.add_argument("--out", default=None,
+                   help="output EXR; for a .blend '#' is the frame and '//' its folder "
+                        "(default out/<scene>_<method>.exr, or the view layer's output path)")
+    b.add_argument("--frames", default=None, help="frames of a .blend to bake, e.g. 1-24 or 1,5,10-12")
+    b.add_argument("--view-layer", default=None, help="view layer (default: the active one; ViewLayer for built-ins)")
+    b.add_argument("--preview", default=None, help="also write a tone-mapped PNG here (built-in scenes)")
     b.add_argument("--stats", default=None, help="write the bake's statistics as JSON here")
-    b.add_argument("--view-layer", default="ViewLayer", help="layer name in the EXR channel names")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
@@ -58,20 +62,24 @@ def bake_command(args) -> int:
     from .core.render import Settings, bake
 
     if args.scene.endswith(".blend"):
-        raise InputError(".blend scenes need the Blender export, which is not part of this build yet: "
-                         "use a built-in scene (cornell, interior)")
+        from .batch import bake_blend
+
+        return bake_blend(args)
     if args.scene not in BUILTIN:
-        raise InputError(f"unknown scene {args.scene!r}: use one of {', '.join(BUILTIN)}")
-    out = args.out or os.path.join("out", f"{args.scene}_{args.method}.exr")
+        raise InputError(f"unknown scene {args.scene!r}: give a .blend file or one of {', '.join(BUILTIN)}")
+    if args.frames:
+        raise InputError("--frames needs a .blend scene")
+    method = args.method or "vwspd"
+    out = args.out or os.path.join("out", f"{args.scene}_{method}.exr")
     if not out.lower().endswith(".exr"):
         raise InputError(f"--out must end in .exr, got {out!r}")
     exr.check_writable(out)
     for extra in (args.preview, args.stats):
         if extra:
             exr.check_writable(extra)
-    w, h = args.resolution
-    settings = Settings(method=args.method, vpls=args.vpls, epsilon=args.epsilon, spv=args.spv, seed=args.seed,
-                        clamp=args.clamp, width=w, height=h, threads=args.threads).validate()
+    w, h = args.resolution or (512, 512)
+    given = {k: v for k, v in overrides(args).items() if v is not None}
+    settings = Settings(**{"method": method, **given}, width=w, height=h, threads=args.threads).validate()
     progress = None if args.quiet else TerminalProgress()
     try:
         result = bake(BUILTIN[args.scene](), settings, progress)
@@ -81,16 +89,22 @@ def bake_command(args) -> int:
     stats = result.stats
     meta = {k: stats[k] for k in ("method", "vpl_count", "epsilon", "spv", "seed", "clamp", "scene",
                                   "build_seconds", "render_seconds", "shadow_rays", "pairs")}
-    stats["out"] = exr.write_pass(out, result.image, layer=args.view_layer, metadata=meta)
+    stats["out"] = exr.write_pass(out, result.image, layer=args.view_layer or exr.DEFAULT_LAYER, metadata=meta)
     if args.preview:
         stats["preview"] = exr.write_preview(args.preview, result.image)
     if args.stats:
-        _write_json(args.stats, stats)
+        write_json(args.stats, stats)
     print(_summary(stats))
     return EXIT_OK
 
 
-def _write_json(path: str, data: dict) -> None:
+def overrides(args) -> dict:
+    """The bake settings given on the command line (None where not given)."""
+    return dict(method=args.method, vpls=args.vpls, epsilon=args.epsilon, spv=args.spv, seed=args.seed,
+                clamp=args.clamp)
+
+
+def write_json(path: str, data) -> None:
     tmp = f"{path}.tmp-{os.getpid()}"
     try:
         with open(tmp, "w") as f:

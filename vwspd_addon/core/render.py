@@ -85,7 +85,10 @@ def primary_hits(scene: Scene, rays: RayService, width: int, height: int) -> Sha
     org, dirs, tnear, tfar = scene.camera.rays(width, height)
     start = org + dirs * tnear[:, None]
     prim, _, u, v = rays.intersect(start, dirs, np.maximum(tfar - tnear, 0))
-    hit = np.flatnonzero(prim >= 0)
+    hit = prim >= 0
+    if scene.holdout is not None:
+        hit[hit] = ~scene.holdout[prim[hit]]  # holdout surfaces stay 0 in the pass
+    hit = np.flatnonzero(hit)
     prim, u, v = prim[hit], u[hit].astype(np.float64), v[hit].astype(np.float64)
     d = dirs[hit]
     ng = scene.face_normals[prim]
@@ -141,14 +144,17 @@ class Shader:
             occluded = self.rays.occluded_serial(org, dirs, tfar)
             return lo, hi, vwspd_native.accumulate(point, contrib, occluded, hi - lo), len(tfar), clusters
 
-        with ThreadPoolExecutor(self.rays.threads, thread_name_prefix="vwspd-shade") as pool:
+        pool = ThreadPoolExecutor(self.rays.threads, thread_name_prefix="vwspd-shade")
+        try:
             for lo, hi, values, count, clusters in pool.map(run, tiles):
                 out[lo:hi] = values
                 self.shadow_rays += count
                 self.clusters += clusters
                 done += hi - lo
                 if progress:
-                    progress("rendering", done / m)
+                    progress("rendering", done / m)  # may raise to cancel
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)  # a cancel waits for running tiles only
         return out
 
 

@@ -22,6 +22,7 @@ class Scene:
     albedo: np.ndarray              # (T, 3) float32 in [0, 1], diffuse reflectance
     emission: np.ndarray | None = None        # (T, 3) float32, radiance W/(m^2 sr), both sides
     corner_normals: np.ndarray | None = None  # (T, 3, 3) float32, shading normals per corner
+    holdout: np.ndarray | None = None         # (T,) bool: blocks and reflects light, shaded 0
     lights: list[Light] = dataclasses.field(default_factory=list)
     camera: Camera | None = None
     name: str = "scene"
@@ -55,6 +56,11 @@ class Scene:
                 raise InputError("emission must be >= 0")
             if not emission.any():
                 emission = None  # nothing emits: no emissive sampling
+        holdout = None
+        if self.holdout is not None:
+            holdout = np.asarray(self.holdout, dtype=bool)
+            if holdout.shape != (len(t),):
+                raise InputError("holdout must be one flag per triangle")
         normals = None
         if self.corner_normals is not None:
             normals = np.asarray(self.corner_normals, dtype=np.float32)
@@ -75,12 +81,13 @@ class Scene:
             t, albedo, cr, twice_area = t[keep], albedo[keep], cr[keep], twice_area[keep]
             emission = None if emission is None else emission[keep]
             normals = None if normals is None else normals[keep]
+            holdout = None if holdout is None else holdout[keep]
         if normals is not None:
             lengths = np.linalg.norm(normals, axis=2, keepdims=True)
             normals = np.where(lengths > 0, normals / np.maximum(lengths, 1e-30), 0).astype(np.float32)
 
         self.vertices, self.triangles, self.albedo = v, t, albedo
-        self.emission, self.corner_normals = emission, normals
+        self.emission, self.corner_normals, self.holdout = emission, normals, holdout
         self.face_normals = cr / twice_area[:, None]
         self.areas = 0.5 * twice_area
         for light in self.lights:

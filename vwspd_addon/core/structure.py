@@ -69,13 +69,16 @@ def build_structure(vpls: VPLSet, epsilon: float, spv: int, seed: int, rays: Ray
             return vis.accepted(), vis.rays_cast, vis.rounds
 
         accepted = []
-        with ThreadPoolExecutor(rays.threads, thread_name_prefix="vwspd-vis") as pool:
+        pool = ThreadPoolExecutor(rays.threads, thread_name_prefix="vwspd-vis")
+        try:
             for k, (flags, cast, rounds) in enumerate(pool.map(run, chunks)):
                 accepted.append(flags)
                 stats.visibility_rays += cast
                 stats.visibility_rounds = max(stats.visibility_rounds, rounds)
                 if progress:
-                    progress("visibility", (k + 1) / len(chunks))
+                    progress("visibility", (k + 1) / len(chunks))  # may raise to cancel
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
         s.set_pairs(np.concatenate(accepted) if accepted else np.zeros(0, np.uint8))
         stats.visibility_seconds = time.perf_counter() - t1
         stats.visibility_ray_seconds = rays.seconds - ray_t0

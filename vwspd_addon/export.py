@@ -1,0 +1,287 @@
+"""Blender -> core scene arrays: the evaluated depsgraph as flat numpy arrays.
+
+Everything that renders is exported once per evaluated mesh datablock and
+placed by each instance's world matrix (collection and geometry-nodes
+instances included); arrays are read with foreach_get. Objects hidden from
+render, in collections hidden from render, or not visible to the camera and
+to diffuse rays are left out; holdout objects block light and are shaded 0.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import bpy
+import numpy as np
+
+from .core.camera import Camera
+from .core.errors import InputError
+from .core.lights import Light
+from .core.scene import Scene
+
+GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
+FALLBACK_GREY = (0.5, 0.5, 0.5)   # albedo of surfaces whose material cannot be read
+DEFAULT_SURFACE = (0.8, 0.8, 0.8)  # Blender's look for an object without material
+
+
+@dataclasses.dataclass
+class ExportReport:
+    objects: int = 0
+    instances: int = 0
+    triangles: int = 0
+    lights: int = 0
+    warnings: list = dataclasses.field(default_factory=list)
+
+
+@dataclasses.dataclass
+class MaterialInfo:
+    albedo: tuple
+    emission: tuple
+    warning: str | None = None
+
+
+def _socket_colour(socket):
+    v = socket.default_value
+    return tuple(float(x) for x in v[:3])
+
+
+def _linked_from(socket):
+    return socket.links[0].from_node if socket.is_linked and socket.links else None
+
+
+def _image_average(node) -> tuple | None:
+    """The mean colour of an image texture (the albedo by UV is not sampled
+    yet: the average is what light tracing sees of it)."""
+    img = getattr(node, "image", None)
+    if img is None or not img.has_data and not img.pixels:
+        return None
+    px = np.empty(len(img.pixels), np.float32)
+    img.pixels.foreach_get(px)
+    if px.size == 0:
+        return None
+    px = px.reshape(-1, img.channels)
+    rgb = px[:, :3].mean(axis=0)
+    return tuple(float(x) for x in rgb)
+
+
+def read_material(mat) -> MaterialInfo:
+    """Diffuse albedo and emitted radiance of a material, as light tracing
+    sees them: Principled BSDF (base colour, emission colour x strength),
+    Diffuse BSDF, Emission; anything else falls back to grey, with a warning."""
+    if mat is None:
+        return MaterialInfo(DEFAULT_SURFACE, (0.0, 0.0, 0.0))
+    nt = mat.node_tree
+    if nt is None:
+        return MaterialInfo(tuple(mat.diffuse_color[:3]), (0.0, 0.0, 0.0))
+    out = next((n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial" and n.is_active_output), None)
+    out = out or next((n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial"), None)
+    node = _linked_from(out.inputs["Surface"]) if out else None
+    if node is None:
+        return MaterialInfo((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))  # no surface: renders black
+    warning = None
+
+    def colour(socket):
+        nonlocal warning
+        src = _linked_from(socket)
+        if src is None:
+            return _socket_colour(socket)
+        if src.bl_idname == "ShaderNodeTexImage":
+            avg = _image_average(src)
+            if avg is not None:
+                return avg
+        warning = f"material {mat.name!r}: the {socket.name} input is driven by a {src.bl_idname} node, " \
+                  f"which vwspd does not read; using grey"
+        return FALLBACK_GREY
+
+    kind = node.bl_idname
+    if kind == "ShaderNodeBsdfPrincipled":
+        albedo = colour(node.inputs["Base Color"])
+        strength = float(node.inputs["Emission Strength"].default_value)
+        emission = tuple(strength * c for c in colour(node.inputs["Emission Color"])) if strength > 0 else (0.0,) * 3
+        return MaterialInfo(albedo, emission, warning)
+    if kind == "ShaderNodeBsdfDiffuse":
+        return MaterialInfo(colour(node.inputs["Color"]), (0.0, 0.0, 0.0), warning)
+    if kind == "ShaderNodeEmission":
+        strength = float(node.inputs["Strength"].default_value)
+        return MaterialInfo((0.0, 0.0, 0.0), tuple(strength * c for c in colour(node.inputs["Color"])), warning)
+    return MaterialInfo(FALLBACK_GREY, (0.0, 0.0, 0.0),
+                        f"material {mat.name!r}: its surface is a {kind} node, which vwspd does not read; using grey")
+
+
+def _hidden_by_collection(obj, view_layer) -> bool:
+    """True when every collection holding obj in this view layer is hidden
+    from render (or obj is in none that renders)."""
+    holders = set(c.name for c in obj.users_collection)
+    if not holders:
+        return False
+
+    def walk(layer_coll, hidden):
+        hidden = hidden or layer_coll.collection.hide_render or layer_coll.exclude
+        if layer_coll.collection.name in holders and not hidden:
+            return True
+        return any(walk(ch, hidden) for ch in layer_coll.children)
+
+    if view_layer.layer_collection.collection.name in holders and not view_layer.layer_collection.collection.hide_render:
+        return False
+    return not walk(view_layer.layer_collection, False)
+
+
+def _mesh_arrays(obj_eval):
+    """Local-space arrays of an evaluated object's mesh, or None if empty."""
+    mesh = obj_eval.to_mesh()
+    try:
+        mesh.calc_loop_triangles()
+        nt = len(mesh.loop_triangles)
+        if nt == 0:
+            return None
+        nv = len(mesh.vertices)
+        co = np.empty(nv * 3, np.float32)
+        mesh.vertices.foreach_get("co", co)
+        tri = np.empty(nt * 3, np.int32)
+        mesh.loop_triangles.foreach_get("vertices", tri)
+        loops = np.empty(nt * 3, np.int32)
+        mesh.loop_triangles.foreach_get("loops", loops)
+        mat_index = np.empty(nt, np.int32)
+        mesh.loop_triangles.foreach_get("material_index", mat_index)
+        nl = len(mesh.loops)
+        corner = np.empty(nl * 3, np.float32)
+        mesh.corner_normals.foreach_get("vector", corner)
+        smooth = bool(np.any(np.abs(corner.reshape(-1, 3) - np.repeat(_poly_normals(mesh), _loop_counts(mesh), 0)) > 1e-6))
+        mats = [read_material(slot.material) for slot in obj_eval.material_slots] or [read_material(None)]
+        return {
+            "co": co.reshape(-1, 3).astype(np.float64),
+            "tri": tri.reshape(-1, 3),
+            "normals": corner.reshape(-1, 3)[loops].reshape(-1, 3, 3) if smooth else None,
+            "mat_index": np.clip(mat_index, 0, len(mats) - 1),
+            "materials": mats,
+        }
+    finally:
+        obj_eval.to_mesh_clear()
+
+
+def _poly_normals(mesh):
+    n = np.empty(len(mesh.polygons) * 3, np.float32)
+    mesh.polygons.foreach_get("normal", n)
+    return n.reshape(-1, 3)
+
+
+def _loop_counts(mesh):
+    c = np.empty(len(mesh.polygons), np.int32)
+    mesh.polygons.foreach_get("loop_total", c)
+    return c
+
+
+def _light(obj_eval, matrix) -> Light | None:
+    data = obj_eval.data
+    m = np.array(matrix, dtype=np.float64)
+    common = dict(color=tuple(data.color), power=float(data.energy), matrix=m, name=obj_eval.name)
+    if data.type == "POINT":
+        return Light("POINT", **common)
+    if data.type == "SPOT":
+        return Light("SPOT", spot_size=float(data.spot_size), spot_blend=float(data.spot_blend), **common)
+    if data.type == "AREA":
+        return Light("AREA", shape=data.shape, size=float(data.size), size_y=float(data.size_y), **common)
+    if data.type == "SUN":
+        return Light("SUN", **common)
+    return None
+
+
+def _camera(scene, depsgraph) -> Camera:
+    cam_obj = scene.camera
+    if cam_obj is None:
+        raise InputError(f"scene {scene.name!r} has no camera: add one and make it the active camera")
+    ev = cam_obj.evaluated_get(depsgraph)
+    data = ev.data
+    m = np.array(ev.matrix_world, dtype=np.float64)
+    # Blender ignores the camera object's scale for projection.
+    for k in range(3):
+        m[:3, k] /= max(np.linalg.norm(m[:3, k]), 1e-30)
+    if data.type not in ("PERSP", "ORTHO"):
+        raise InputError(f"camera {cam_obj.name!r} is panoramic: vwspd renders perspective and orthographic cameras")
+    return Camera(m, kind=data.type, fov=float(data.angle), ortho_scale=float(data.ortho_scale),
+                  sensor_fit=data.sensor_fit, shift_x=float(data.shift_x), shift_y=float(data.shift_y),
+                  clip_start=float(data.clip_start), clip_end=float(data.clip_end))
+
+
+def export_scene(context, view_layer=None) -> tuple[Scene, ExportReport]:
+    """The evaluated scene of the context's view layer as core arrays."""
+    scene = context.scene
+    view_layer = view_layer or context.view_layer
+    depsgraph = view_layer.depsgraph if view_layer != context.view_layer else context.evaluated_depsgraph_get()
+    depsgraph.update()
+    report = ExportReport()
+    cache: dict[int, dict | None] = {}
+    verts, tris, local_tris, albedo, emission, normals, holdout = [], [], [], [], [], [], []
+    lights: list[Light] = []
+    base = 0
+    any_smooth = False
+    for inst in depsgraph.object_instances:
+        obj = inst.object
+        original = obj.original
+        if original.hide_render or not (original.visible_camera or original.visible_diffuse):
+            continue
+        if not inst.is_instance and _hidden_by_collection(original, view_layer):
+            continue
+        if obj.type == "LIGHT":
+            light = _light(obj, inst.matrix_world)
+            if light is not None:
+                lights.append(light)
+                report.lights += 1
+            continue
+        if obj.type not in GEOMETRY_TYPES:
+            continue
+        key = obj.data.as_pointer() if obj.data is not None else id(obj)
+        if key not in cache:
+            cache[key] = _mesh_arrays(obj)
+        arrays = cache[key]
+        if arrays is None:
+            continue
+        m = np.array(inst.matrix_world, dtype=np.float64)
+        co = arrays["co"] @ m[:3, :3].T + m[:3, 3]
+        verts.append(co)
+        tris.append(arrays["tri"] + base)
+        local_tris.append(arrays["tri"])
+        base += len(co)
+        mats = arrays["materials"]
+        for mi in mats:
+            if mi.warning and mi.warning not in report.warnings:
+                report.warnings.append(mi.warning)
+        table_a = np.array([mi.albedo for mi in mats], np.float32)
+        table_e = np.array([mi.emission for mi in mats], np.float32)
+        albedo.append(table_a[arrays["mat_index"]])
+        emission.append(table_e[arrays["mat_index"]])
+        is_holdout = bool(getattr(original, "is_holdout", False))
+        holdout.append(np.full(len(arrays["tri"]), is_holdout))
+        if arrays["normals"] is not None:
+            any_smooth = True
+            nm = np.linalg.inv(m[:3, :3]).T
+            n = arrays["normals"].reshape(-1, 3).astype(np.float64) @ nm.T
+            normals.append(n.reshape(-1, 3, 3))
+        else:
+            normals.append(None)
+        report.instances += int(inst.is_instance)
+        report.objects += 1
+    if not verts:
+        raise InputError(f"view layer {view_layer.name!r} has no renderable mesh: nothing to bake")
+    corner = _corner_normals(verts, local_tris, normals) if any_smooth else None
+    alb = np.concatenate(albedo)
+    hold = np.concatenate(holdout)
+    s = Scene(np.concatenate(verts), np.concatenate(tris), alb, emission=np.concatenate(emission),
+              corner_normals=corner, holdout=hold if hold.any() else None, lights=lights,
+              camera=_camera(scene, depsgraph), name=scene.name)
+    report.triangles = int(sum(len(t) for t in tris))
+    return s, report
+
+
+def _corner_normals(verts, local_tris, normals):
+    """Corner normals for every triangle: the smooth ones as exported, flat
+    ones from the geometry where a mesh has none."""
+    out = []
+    for co, t, n in zip(verts, local_tris, normals):
+        if n is not None:
+            out.append(n.astype(np.float32))
+            continue
+        p = co[t]
+        f = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        f /= np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-30)
+        out.append(np.repeat(f[:, None, :], 3, axis=1).astype(np.float32))
+    return np.concatenate(out)

@@ -1,0 +1,32 @@
+"""The bake settings, stored on each view layer (ViewLayer.vwspd)."""
+import bpy
+from bpy.props import EnumProperty, FloatProperty, IntProperty, StringProperty
+
+
+class VWSPD_ViewLayerSettings(bpy.types.PropertyGroup):
+    method: EnumProperty(
+        name="Method", default="VWSPD",
+        items=[("VWSPD", "V-WSPD", "Pairs kept by visibility (the paper's method)"),
+               ("WSPD", "WSPD", "Geometric pairs only: more shadow rays"),
+               ("NAIVE", "Naive", "Every VPL for every pixel: the slow reference")])
+    vpls: IntProperty(name="VPLs", default=100_000, min=1, soft_max=2_000_000,
+                      description="Virtual point lights left by light tracing")
+    epsilon: FloatProperty(name="Epsilon", default=0.25, min=0.01, max=1.0,
+                           description="WSPD separation: smaller is more accurate and slower")
+    spv: IntProperty(name="Samples per Visibility", default=5, min=0, soft_max=16,
+                     description="Visibility samples per cluster pair (0 keeps every pair)")
+    seed: IntProperty(name="Seed", default=0, min=0)
+    clamp: FloatProperty(name="Clamp", default=4.0, min=0.0, soft_max=16.0,
+                         description="Clamping distance in mean VPL spacings (0: none); hides bright dots in creases")
+    filepath: StringProperty(name="Output", default="//vwspd/indirect_####.exr", subtype="FILE_PATH",
+                             description="EXR per frame: '#' is the frame number, '//' the .blend's folder")
+    # The last bake, shown in the panel.
+    last_build_seconds: FloatProperty(name="Build", default=0.0, options={"SKIP_SAVE"})
+    last_render_seconds: FloatProperty(name="Render", default=0.0, options={"SKIP_SAVE"})
+    last_shadow_rays: IntProperty(name="Shadow Rays", default=0, options={"SKIP_SAVE"})
+    last_pairs: IntProperty(name="Pairs", default=0, options={"SKIP_SAVE"})
+    last_vpls: IntProperty(name="VPLs", default=0, options={"SKIP_SAVE"})
+    last_output: StringProperty(name="Last Output", default="", options={"SKIP_SAVE"})
+
+
+CLASSES = (VWSPD_ViewLayerSettings,)

@@ -1,0 +1,34 @@
+"""The panel in Properties > View Layer, for every render engine."""
+import bpy
+
+
+class VIEWLAYER_PT_vwspd(bpy.types.Panel):
+    bl_label = "V-WSPD Indirect Diffuse"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "view_layer"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        p = context.view_layer.vwspd
+        col = layout.column()
+        col.prop(p, "method")
+        col.prop(p, "vpls")
+        col.prop(p, "epsilon")
+        sub = col.column()
+        sub.active = p.method == "VWSPD"
+        sub.prop(p, "spv")
+        col.prop(p, "clamp")
+        col.prop(p, "seed")
+        col.prop(p, "filepath")
+        layout.operator("vwspd.bake", icon="RENDER_STILL")
+        if p.last_output:
+            box = layout.box()
+            box.label(text=f"Last bake: {p.last_vpls} VPLs")
+            box.label(text=f"Build {p.last_build_seconds:.2f} s, render {p.last_render_seconds:.2f} s")
+            box.label(text=f"{p.last_shadow_rays:,} shadow rays, {p.last_pairs:,} pairs")
+
+
+CLASSES = (VIEWLAYER_PT_vwspd,)
