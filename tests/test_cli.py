@@ -44,7 +44,7 @@ def test_bake_writes_exr_stats_and_preview(tmp_path):
     (["--method", "fast"], "--method must be one of"),
     (["--clamp", "-1"], "--clamp must be"),
     (["nowhere"], "unknown scene"),
-    (["shot.blend"], ".blend scenes"),
+    (["shot.blend"], "does not exist"),
 ])
 def test_bad_input_is_one_line_exit_2(tmp_path, args, message):
     out = tmp_path / "x.exr"

@@ -105,3 +105,83 @@ def test_gil_is_released_during_build():
     duration = time.perf_counter() - t0
     gaps = np.diff([t0, *stamps])
     assert duration > 0.2 and gaps.max() < 0.25 * duration, (duration, gaps.max())
+
+
+def test_review_findings_stay_fixed():
+    s, (p, n, w) = structure(200)
+    # Thread counts beyond reason are capped, not an abort.
+    vwspd_native.Structure.build(p, n, w, 0.5, threads=5000)
+    s.prepare_visibility(threads=5000)
+    # Coordinates whose squares overflow are refused.
+    with pytest.raises(ValueError, match="beyond 1e30"):
+        vwspd_native.Structure.build(np.full((3, 3), 1e155), n[:3], w[:3], 0.5)
+    s.set_pairs(None)
+    with pytest.raises(ValueError, match="beyond 1e30"):
+        s.cuts(np.array([[1e155, 0.0, 0.0]]), n[:1])
+    with pytest.raises(ValueError, match="spv"):
+        vwspd_native.Visibility(s, 5000, ray_eps=1e-4)
+    # Index and flag arrays are not converted silently (2**32 + 1 would wrap to 1).
+    with pytest.raises(TypeError):
+        vwspd_native.accumulate(np.array([2**32 + 1], np.int64), np.ones((1, 3), np.float32),
+                                np.zeros(1, np.uint8), 3)
+    with pytest.raises(TypeError):
+        s.set_pairs(np.full(2 * s.candidate_count, 256, np.int64))
+    s.release_candidates()
+    with pytest.raises(ValueError, match="released"):
+        s.set_pairs(None)
+    with pytest.raises(ValueError, match="released"):
+        vwspd_native.Visibility(s, 2, ray_eps=1e-4)
+
+
+def test_ray_buffer_shared_by_threads_is_refused_not_a_crash():
+    import threading
+
+    rng = np.random.default_rng(0)
+    pts = rng.random((20_000, 3))
+    nrm = rng.normal(size=(20_000, 3))
+    nrm = (nrm / np.linalg.norm(nrm, axis=1, keepdims=True)).astype(np.float32)
+    s = vwspd_native.Structure.build(pts, nrm, np.ones((20_000, 3), np.float32), 0.25)
+    s.set_pairs(None)
+    buf = vwspd_native.RayBuffer()
+    errors = []
+
+    def work():
+        for _ in range(10):
+            try:
+                s.cut_rays(pts[:200], nrm[:200], 1e-4, 0.0, buf)
+            except ValueError as e:
+                errors.append(str(e))
+
+    threads = [threading.Thread(target=work) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert all("in use by another thread" in e for e in errors)
+
+
+def test_failed_allocation_leaves_the_buffer_usable(tmp_path):
+    """A MemoryError while growing a RayBuffer must not leave it claiming
+    storage it lacks (it crashed on the next call)."""
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent("""
+        import resource, numpy as np, vwspd_native
+        resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+        rng = np.random.default_rng(0)
+        n = 100_000
+        p = rng.random((n, 3)); nrm = rng.normal(size=(n, 3))
+        nrm = (nrm / np.linalg.norm(nrm, axis=1, keepdims=True)).astype(np.float32)
+        w = np.ones((n, 3), np.float32)
+        buf = vwspd_native.RayBuffer()
+        try:
+            vwspd_native.naive_rays(p, nrm, w, p, nrm, 1e-4, 0.0, buf)
+        except MemoryError:
+            pass
+        r = vwspd_native.naive_rays(p[:10], nrm[:10], w[:10], p[:10], nrm[:10], 1e-4, 0.0, buf)
+        print("ok", len(r[2]))
+    """)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.startswith("ok"), r.stderr[-2000:]

@@ -1,10 +1,14 @@
 // Small value types and helpers shared by the V-WSPD kernels.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <system_error>
+#include <thread>
+#include <vector>
 
 namespace vwspd {
 
@@ -51,5 +55,26 @@ inline double uniform01(uint64_t seed, uint64_t key, uint64_t index = 0) {
 struct InputError : std::invalid_argument {
     using std::invalid_argument::invalid_argument;
 };
+
+// Runs work() on `threads` threads (this one included) and joins them all,
+// also when starting a thread fails (then the work runs on fewer threads).
+template <class Work>
+void run_parallel(int threads, Work &&work) {
+    const int cap = 4 * int(std::max(1u, std::thread::hardware_concurrency()));
+    threads = std::clamp(threads, 1, cap);
+    std::vector<std::thread> pool;
+    try {
+        for (int k = 1; k < threads; ++k) pool.emplace_back(work);
+    } catch (const std::system_error &) {
+        // fewer threads, same result: the work is shared through a counter
+    }
+    struct Join {
+        std::vector<std::thread> &p;
+        ~Join() {
+            for (auto &t : p) t.join();
+        }
+    } join{pool};
+    work();
+}
 
 }  // namespace vwspd

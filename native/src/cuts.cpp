@@ -7,24 +7,31 @@ namespace vwspd {
 void ShadowRays::reserve(size_t n) {
     count = 0;
     if (n <= capacity) return;
-    capacity = std::max(n, capacity + capacity / 2);
-    org.reset(new float[3 * capacity]);  // uninitialised: zero-filling costs as much as the rays
-    dir.reset(new float[3 * capacity]);
-    tfar.reset(new float[capacity]);
-    contrib.reset(new float[3 * capacity]);
-    point.reset(new int32_t[capacity]);
+    const size_t cap = std::max(n, capacity + capacity / 2);
+    if (cap > (size_t(1) << 40)) throw std::length_error("too many shadow rays for one tile");
+    // Uninitialised (zero-filling costs as much as the rays); allocated first,
+    // so a failed allocation leaves the buffer as it was.
+    std::shared_ptr<float[]> o(new float[3 * cap]), d(new float[3 * cap]), tf(new float[cap]),
+        c(new float[3 * cap]);
+    std::shared_ptr<int32_t[]> pt(new int32_t[cap]);
+    org = o;
+    dir = d;
+    tfar = tf;
+    contrib = c;
+    point = pt;
+    capacity = cap;
 }
 
 void ShadowRays::grow() {
     const size_t keep = count;
-    ShadowRays bigger;
-    bigger.reserve(std::max<size_t>(1 << 16, 2 * capacity));
-    std::copy_n(org.get(), 3 * keep, bigger.org.get());
-    std::copy_n(dir.get(), 3 * keep, bigger.dir.get());
-    std::copy_n(tfar.get(), keep, bigger.tfar.get());
-    std::copy_n(contrib.get(), 3 * keep, bigger.contrib.get());
-    std::copy_n(point.get(), keep, bigger.point.get());
-    *this = bigger;
+    std::shared_ptr<float[]> o = org, d = dir, tf = tfar, c = contrib;
+    std::shared_ptr<int32_t[]> pt = point;
+    reserve(std::max<size_t>(1 << 16, 2 * capacity));  // new storage; the old one is held above
+    std::copy_n(o.get(), 3 * keep, org.get());
+    std::copy_n(d.get(), 3 * keep, dir.get());
+    std::copy_n(tf.get(), keep, tfar.get());
+    std::copy_n(c.get(), 3 * keep, contrib.get());
+    std::copy_n(pt.get(), keep, point.get());
     count = keep;
 }
 
@@ -87,7 +94,9 @@ int32_t nearest_leaf(const Octree &t, const Vec3 &p, const Vec3 &np) {
         std::sort(kids, kids + k, [](auto &a, auto &b) { return a.first > b.first; });
         for (int32_t c = 0; c < k; ++c) stack[top++] = kids[c].second;
     }
-    return best[0] >= 0 ? best[0] : best[1];
+    if (best[0] >= 0) return best[0];
+    if (best[1] >= 0) return best[1];
+    return t.leaf_of[size_t(t.rep[0])];  // not reached for finite, bounded inputs
 }
 
 void cut_rays(const Octree &t, const PairsCSR &pairs, const double *p, const float *np,

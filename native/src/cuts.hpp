@@ -3,6 +3,7 @@
 // §4.1 "Extraction"), one shadow ray per cluster, and the accumulation.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -27,6 +28,7 @@ struct ShadowRays {
     std::shared_ptr<float[]> org, dir, tfar, contrib;  // org, dir, contrib: 3 per ray
     std::shared_ptr<int32_t[]> point;
     size_t count = 0, capacity = 0;
+    std::atomic<bool> busy{false};  // one thread at a time (module.cpp refuses a second)
     size_t size() const { return count; }
     void reserve(size_t n);  // also resets count to 0
     void grow();             // doubles the storage, keeping the rays

@@ -7,8 +7,11 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 
+#include <atomic>
 #include <memory>
 #include <optional>
+#include <mutex>
+#include <shared_mutex>
 #include <thread>
 
 #include "cuts.hpp"
@@ -34,7 +37,11 @@ Out<T> to_numpy(std::vector<T> &&v, std::initializer_list<size_t> shape) {
     return Out<T>(heap->data(), shape, owner);
 }
 
-// A view of the first rows of a shared array; the view keeps the storage alive.
+// A view of the first rows of a buffer's storage.  The view keeps the
+// storage alive, but its values are those of the last call that filled the
+// buffer: the next call on the same buffer overwrites them (it is scratch
+// space; copy what must outlive the tile).  Writable, because embreex's
+// Cython signatures refuse read-only arrays.
 template <class T>
 Out<T> view_numpy(const std::shared_ptr<T[]> &v, std::initializer_list<size_t> shape) {
     auto *keep = new std::shared_ptr<T[]>(v);
@@ -55,12 +62,21 @@ size_t rows3(const In<T> &a, const char *name) {
     return a.shape(0);
 }
 
+// Coordinates and powers beyond this overflow the squared distances and the
+// summed intensities; no scene needs them (float32 rays lose all precision
+// long before).
+constexpr double kMaxMagnitude = 1e30;
+
 template <class T>
 void check_finite(const T *p, size_t count, const char *name) {
-    for (size_t i = 0; i < count; ++i)
+    for (size_t i = 0; i < count; ++i) {
         if (!std::isfinite(p[i]))
             throw InputError(std::string(name) + " contains NaN or Inf (element " +
                              std::to_string(i) + ")");
+        if (std::abs(double(p[i])) > kMaxMagnitude)
+            throw InputError(std::string(name) + " has a value beyond 1e30 (element " +
+                             std::to_string(i) + ")");
+    }
 }
 
 void check_unit(const float *n, size_t rows, const char *name) {
@@ -79,9 +95,21 @@ void check_eps(double epsilon) {
 }
 
 int thread_count(int threads) {
-    if (threads > 0) return threads;
-    return std::max(1u, std::thread::hardware_concurrency());
+    if (threads > 0) return threads;  // run_parallel caps it
+    return int(std::max(1u, std::thread::hardware_concurrency()));
 }
+
+constexpr int kMaxSpv = 4096;
+
+// Marks an object busy for the duration of a call; a second thread gets an error.
+struct BusyGuard {
+    std::atomic<bool> &flag;
+    BusyGuard(std::atomic<bool> &f, const char *what) : flag(f) {
+        if (flag.exchange(true))
+            throw InputError(std::string(what) + " is in use by another thread: give each thread its own");
+    }
+    ~BusyGuard() { flag = false; }
+};
 
 ShadeParams shade_params(double epsilon, double ray_eps, double clamp) {
     if (!(ray_eps >= 0 && std::isfinite(ray_eps))) throw InputError("ray_eps must be finite and >= 0");
@@ -121,7 +149,12 @@ struct Structure {
     PairsCSR pairs;
     double epsilon = 0.25;
     bool has_pairs = false;
-    int visibility_users = 0;  // live Visibility objects reading the candidates
+    bool candidates_released = false;
+    std::atomic<int> visibility_users{0};  // live Visibility objects reading the candidates
+    // Readers (rendering, visibility rounds) share it; set_pairs,
+    // prepare_visibility and release_candidates take it alone.  Always taken
+    // with the GIL released.
+    mutable std::shared_mutex mutex;
 
     void require_pairs() const {
         if (!has_pairs) throw InputError("the structure has no pairs yet: call set_pairs() first");
@@ -134,7 +167,8 @@ class Visibility {
 public:
     Visibility(Structure &s, int spv, uint64_t seed, double ray_eps, size_t begin, size_t end)
         : s_(s) {
-        if (spv < 0) throw InputError("spv must be >= 0");
+        if (spv < 0 || spv > kMaxSpv) throw InputError("spv must be in [0, 4096]");
+        if (s.candidates_released) throw InputError("the candidates were released: build a new structure");
         if (!(ray_eps >= 0 && std::isfinite(ray_eps))) throw InputError("ray_eps must be finite and >= 0");
         const size_t dirs = 2 * s.candidates.size();
         if (end == size_t(-1)) end = dirs;
@@ -147,6 +181,8 @@ public:
     }
     ~Visibility() { --s_.visibility_users; }
     VisibilityBuilder &builder() { return *b_; }
+    Structure &structure() { return s_; }
+    std::atomic<bool> busy{false};
 
 private:
     Structure &s_;
@@ -190,17 +226,20 @@ NB_MODULE(vwspd_native, m) {
         .def(
             "set_pairs",
             [](Structure &s, std::optional<In<uint8_t>> accepted) {
+                nb::gil_scoped_release release;
+                std::unique_lock lock(s.mutex);
+                if (s.candidates_released)
+                    throw InputError("the candidates were released: set_pairs() must come before");
                 const uint8_t *acc = nullptr;
                 if (accepted) {
                     if (accepted->ndim() != 1 || accepted->shape(0) != 2 * s.candidates.size())
                         throw InputError("accepted must hold two flags per candidate pair");
                     acc = accepted->data();
                 }
-                nb::gil_scoped_release release;
                 s.pairs = directed_pairs(s.tree.nodes(), s.candidates, acc);
                 s.has_pairs = true;
             },
-            "accepted"_a.none(),
+            "accepted"_a.none().noconvert(),
             "Decides pairs(A) from the candidates: None keeps both directions of every "
             "candidate (geometric WSPD), else two flags per candidate.")
         .def(
@@ -209,6 +248,9 @@ NB_MODULE(vwspd_native, m) {
                 if (!(leaf_scale > 0 && std::isfinite(leaf_scale)))
                     throw InputError("leaf_scale must be finite and > 0");
                 nb::gil_scoped_release release;
+                std::unique_lock lock(s.mutex);
+                if (s.visibility_users)
+                    throw InputError("a Visibility step is reading the shading radii");
                 compute_shading_radii(s.tree, leaf_scale, thread_count(threads));
             },
             "leaf_scale"_a = 1.0, "threads"_a = 0,
@@ -216,9 +258,12 @@ NB_MODULE(vwspd_native, m) {
             "times the distance to its nearest other VPL.")
         .def("release_candidates",
              [](Structure &s) {
+                 nb::gil_scoped_release release;
+                 std::unique_lock lock(s.mutex);
                  if (s.visibility_users)
                      throw InputError("a Visibility step still reads the candidates");
                  s.candidates = PairSet();
+                 s.candidates_released = true;
              })
         .def_prop_ro("vpl_count", [](const Structure &s) { return s.tree.n; })
         .def_prop_ro("node_count", [](const Structure &s) { return s.tree.nodes(); })
@@ -272,6 +317,7 @@ NB_MODULE(vwspd_native, m) {
                 std::vector<int32_t> nodes;
                 {
                     nb::gil_scoped_release release;
+                    std::shared_lock lock(s.mutex);
                     std::vector<int32_t> stack;
                     for (int32_t i = 0; i < pts.m; ++i) {
                         extract_cut(s.tree, s.pairs, load3(pts.p + 3 * size_t(i)),
@@ -294,9 +340,11 @@ NB_MODULE(vwspd_native, m) {
                 const ShadeParams sp = shade_params(s.epsilon, ray_eps, clamp_distance);
                 ShadowRays local;
                 ShadowRays &rays = buffer ? *buffer : local;
+                BusyGuard busy(rays.busy, "this RayBuffer");
                 std::vector<int32_t> clusters(size_t(pts.m));
                 {
                     nb::gil_scoped_release release;
+                    std::shared_lock lock(s.mutex);
                     cut_rays(s.tree, s.pairs, pts.p, pts.n, pts.m, sp, rays, clusters.data());
                 }
                 nb::tuple r = rays_to_python(rays);
@@ -318,10 +366,12 @@ NB_MODULE(vwspd_native, m) {
              "The visibility wavefront of §4.2 over the structure's candidates.")
         .def("next_round",
              [](Visibility &v) -> nb::object {
+                 BusyGuard busy(v.busy, "this Visibility");
                  RayBatch batch;
                  bool more;
                  {
                      nb::gil_scoped_release release;
+                     std::shared_lock lock(v.structure().mutex);
                      more = v.builder().next_round(batch);
                  }
                  if (!more) return nb::none();
@@ -333,11 +383,14 @@ NB_MODULE(vwspd_native, m) {
         .def("consume",
              [](Visibility &v, In<uint8_t> occluded) {
                  if (occluded.ndim() != 1) throw InputError("occluded must be one-dimensional");
+                 BusyGuard busy(v.busy, "this Visibility");
                  nb::gil_scoped_release release;
                  v.builder().consume(occluded.data(), occluded.shape(0));
-             })
+             },
+             "occluded"_a.noconvert())
         .def("accepted",
              [](Visibility &v) {
+                 BusyGuard busy(v.busy, "this Visibility");
                  const auto &a = v.builder().accepted();
                  return copy_numpy(a, {a.size()});
              })
@@ -356,8 +409,10 @@ NB_MODULE(vwspd_native, m) {
             check_finite(vpow.data(), 3 * n, "vpl power");
             const Points pts = shading_points(points, normals);
             const ShadeParams sp = shade_params(1.0, ray_eps, clamp_distance);
+            if (n > size_t(INT32_MAX)) throw InputError("too many VPLs for one call");
             ShadowRays local;
             ShadowRays &rays = buffer ? *buffer : local;
+            BusyGuard busy(rays.busy, "this RayBuffer");
             {
                 nb::gil_scoped_release release;
                 naive_rays(vpos.data(), vnrm.data(), vpow.data(), int32_t(n), pts.p, pts.n, pts.m,
@@ -376,16 +431,18 @@ NB_MODULE(vwspd_native, m) {
             if (point.ndim() != 1 || point.shape(0) != k || occluded.ndim() != 1 ||
                 occluded.shape(0) != k)
                 throw InputError("point, contributions and occluded must have the same length");
-            for (size_t i = 0; i < k; ++i)
-                if (point.data()[i] < 0 || size_t(point.data()[i]) >= m)
-                    throw InputError("point index out of range at ray " + std::to_string(i));
-            std::vector<double> out(3 * m, 0.0);
+            if (m > size_t(INT32_MAX)) throw InputError("count must be below 2^31");
+            std::vector<double> out;
             {
                 nb::gil_scoped_release release;
+                for (size_t i = 0; i < k; ++i)
+                    if (point.data()[i] < 0 || size_t(point.data()[i]) >= m)
+                        throw InputError("point index out of range at ray " + std::to_string(i));
+                out.assign(3 * m, 0.0);
                 accumulate(point.data(), contrib.data(), occluded.data(), k, out.data());
             }
             return to_numpy(std::move(out), {m, 3});
         },
-        "point"_a, "contributions"_a, "occluded"_a, "count"_a,
+        "point"_a.noconvert(), "contributions"_a, "occluded"_a.noconvert(), "count"_a,
         "Sums the unoccluded contributions per point: an (count, 3) float64 array.");
 }

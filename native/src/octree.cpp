@@ -87,17 +87,13 @@ double nearest_other_leaf(const Octree &t, int32_t leaf) {
 void compute_shading_radii(Octree &t, double scale, int threads) {
     const int32_t m = t.nodes();
     std::vector<float> r(m, 0.0f);
-    std::atomic<int32_t> next{0};
-    auto work = [&] {
-        for (int32_t i; (i = next.fetch_add(1024)) < m;)
-            for (int32_t k = i; k < std::min(m, i + 1024); ++k)
+    std::atomic<int64_t> next{0};
+    run_parallel(threads, [&] {
+        for (int64_t i; (i = next.fetch_add(1024)) < m;)
+            for (int32_t k = int32_t(i); k < int32_t(std::min<int64_t>(m, i + 1024)); ++k)
                 if (t.is_leaf(k))
                     r[k] = float(std::max(t.radius[k], scale * nearest_other_leaf(t, k)));
-    };
-    std::vector<std::thread> pool;
-    for (int k = 1; k < threads; ++k) pool.emplace_back(work);
-    work();
-    for (auto &th : pool) th.join();
+    });
     for (int32_t i = m - 1; i >= 0; --i) {
         if (t.is_leaf(i)) continue;
         double ri = t.radius[i];

@@ -20,7 +20,7 @@ VisibilityBuilder::VisibilityBuilder(const Octree &tree, const PairSet &pairs, i
 }
 
 bool VisibilityBuilder::sample(size_t d, int k, Vec3 &origin, Vec3 &dir, double &tfar,
-                               bool &visible) const {
+                               bool &visible, bool &drop) const {
     const size_t i = d / 2;
     const int32_t shade = (d & 1) ? pairs_.b[i] : pairs_.a[i];
     const int32_t light = (d & 1) ? pairs_.a[i] : pairs_.b[i];
@@ -30,9 +30,13 @@ bool VisibilityBuilder::sample(size_t d, int k, Vec3 &origin, Vec3 &dir, double 
     const double radius = t_.shading_radius(shade);
     const Vec3 toward = x - c;
     const double dist = length(toward);
-    visible = false;
+    visible = drop = false;
     if (k == 0 && t_.is_leaf(shade) && dist <= radius) {
         visible = true;  // rep(B) inside the ball of a leaf shading node
+        return false;
+    }
+    if (dot(nx, c - x) <= -radius) {
+        drop = true;  // the whole ball lies behind rep(B)'s surface: no sample can see it
         return false;
     }
     const Vec3 w = dist > 0 ? toward * (1.0 / dist) : Vec3(0, 0, 1);
@@ -73,15 +77,15 @@ bool VisibilityBuilder::next_round(RayBatch &out) {
         for (size_t d : active_) {
             Vec3 o, dir;
             double tfar;
-            bool visible;
-            if (sample(d, round_, o, dir, tfar, visible)) {
+            bool visible, drop;
+            if (sample(d, round_, o, dir, tfar, visible, drop)) {
                 out.org.insert(out.org.end(), {float(o.x), float(o.y), float(o.z)});
                 out.dir.insert(out.dir.end(), {float(dir.x), float(dir.y), float(dir.z)});
                 out.tfar.push_back(float(tfar));
                 pending_.push_back(d);
             } else if (visible) {
                 accepted_[d - begin_] = 1;
-            } else if (round_ + 1 < spv_) {
+            } else if (!drop && round_ + 1 < spv_) {
                 still.push_back(d);
             }
         }

@@ -15,7 +15,8 @@
 // Round k emits the rays of sample k for every direction still undecided, so
 // a direction accepted at its first visible sample costs no more rays (early
 // exit).  A sample behind rep(B)'s surface gets no ray and counts as unseen:
-// the representative sends no light there.  A leaf shading node is accepted
+// the representative sends no light there (and a direction whose whole ball
+// is behind it is rejected at once).  A leaf shading node is accepted
 // without a ray when rep(B) lies inside its ball (§4.2).
 //
 // One builder handles the directions [begin, end): separate ranges are
@@ -57,8 +58,9 @@ public:
 
 private:
     // Sample k of direction d; false when it needs no ray, with visible
-    // telling the outcome.
-    bool sample(size_t d, int k, Vec3 &origin, Vec3 &dir, double &tfar, bool &visible) const;
+    // telling the outcome (drop: no later sample can succeed either).
+    bool sample(size_t d, int k, Vec3 &origin, Vec3 &dir, double &tfar, bool &visible,
+                bool &drop) const;
 
     const Octree &t_;
     const PairSet &pairs_;

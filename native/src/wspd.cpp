@@ -52,11 +52,7 @@ PairSet wspd_pairs(const Octree &t, double eps, int threads) {
                 check_pair(t, tasks[k].first, tasks[k].second, eps, stack, parts[blk]);
         }
     };
-    threads = std::max(1, std::min(threads, int(blocks)));
-    std::vector<std::thread> pool;
-    for (int k = 1; k < threads; ++k) pool.emplace_back(work);
-    work();
-    for (auto &th : pool) th.join();
+    run_parallel(int(std::min<size_t>(size_t(std::max(threads, 1)), std::max<size_t>(blocks, 1))), work);
 
     // Concatenate in block order: the result does not depend on the threads.
     PairSet out;
