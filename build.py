@@ -4,6 +4,7 @@
     python3 build.py test [pytest args]   .venv, pinned dependencies, native module, whole test suite
     python3 build.py demo                 bake the built-in Cornell box to out/ (EXR, PNG, stats)
     python3 build.py bench [args]         the core benchmark (tests/benchmarks/bench_core.py)
+    python3 build.py extension            the Blender extension zip in dist/ (official builder + validate)
     python3 build.py env                  only create .venv and build the native module
 
 This script runs on any Python 3; it finds a 3.13 interpreter (the one bpy
@@ -185,6 +186,52 @@ def env() -> str:
     return py
 
 
+EMBREEX_WHEEL = "embreex==4.4.0.post1"
+
+
+def blender_ext(py: str) -> str:
+    """The extension builder that ships inside the bpy wheel."""
+    site = subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    tool = glob.glob(os.path.join(site, "bpy", "*", "scripts", "addons_core", "bl_pkg", "cli", "blender_ext.py"))
+    if not tool:
+        fail(f"the bpy wheel in {site} has no scripts/addons_core/bl_pkg/cli/blender_ext.py")
+    return tool[0]
+
+
+def extension(py: str) -> str:
+    """Stages vwspd_addon/ with its wheels, fills the manifest's wheel list,
+    builds the zip with Blender's own builder and validates it."""
+    stage = os.path.join(ROOT, "build", "extension")
+    src = os.path.join(stage, "vwspd")
+    shutil.rmtree(stage, ignore_errors=True)
+    shutil.copytree(os.path.join(ROOT, "vwspd_addon"), src,
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "wheels"))
+    wheels = os.path.join(src, "wheels")
+    os.makedirs(wheels)
+    run([py, "-m", "pip", "wheel", "--disable-pip-version-check", "-q", "--no-build-isolation", "--no-deps",
+         "-w", wheels, os.path.join(ROOT, "native")])
+    run([py, "-m", "pip", "download", "--disable-pip-version-check", "-q", "--no-deps", "--only-binary=:all:",
+         "--python-version", "3.13", "--platform", "manylinux_2_28_x86_64", "-d", wheels, EMBREEX_WHEEL])
+    names = sorted(os.listdir(wheels))
+    manifest = os.path.join(src, "blender_manifest.toml")
+    with open(manifest) as f:
+        text = f.read()
+    listed = ",\n".join(f'  "./wheels/{n}"' for n in names)
+    if "wheels = []" not in text:
+        fail("vwspd_addon/blender_manifest.toml must hold the line 'wheels = []' for build.py to fill")
+    with open(manifest, "w") as f:
+        f.write(text.replace("wheels = []", f"wheels = [\n{listed},\n]"))
+    dist = os.path.join(ROOT, "dist")
+    os.makedirs(dist, exist_ok=True)
+    tool = blender_ext(py)
+    run([py, tool, "build", "--source-dir", src, "--output-dir", dist])
+    zips = sorted(glob.glob(os.path.join(dist, "vwspd-*.zip")), key=os.path.getmtime)
+    run([py, tool, "validate", zips[-1]])
+    log(f"extension: {zips[-1]}")
+    return zips[-1]
+
+
 def main(argv: list[str]) -> int:
     if not argv or argv[0] in ("-h", "--help", "help"):
         print(__doc__)
@@ -208,7 +255,10 @@ def main(argv: list[str]) -> int:
         py = env()
         r = subprocess.run([py, os.path.join("tests", "benchmarks", "bench_core.py"), *rest], cwd=ROOT)
         return r.returncode
-    fail(f"unknown command {command!r}: use test, demo, bench or env")
+    if command == "extension":
+        extension(env())
+        return 0
+    fail(f"unknown command {command!r}: use test, demo, bench, extension or env")
     return 2
 
 

@@ -4,6 +4,8 @@ from bpy.props import EnumProperty, FloatProperty, IntProperty, StringProperty
 
 
 class VWSPD_ViewLayerSettings(bpy.types.PropertyGroup):
+    __slots__ = ()  # Blender 5 asks property groups not to take arbitrary attributes
+
     method: EnumProperty(
         name="Method", default="VWSPD",
         items=[("VWSPD", "V-WSPD", "Pairs kept by visibility (the paper's method)"),
