@@ -219,7 +219,10 @@ def export_scene(context, view_layer=None) -> tuple[Scene, ExportReport]:
         original = obj.original
         if original.hide_render or not (original.visible_camera or original.visible_diffuse):
             continue
-        if not inst.is_instance and _hidden_by_collection(original, view_layer):
+        # An instance renders when its instancer does (a collection instance's
+        # empty, or a curve or text object's own evaluated mesh).
+        owner = inst.parent.original if inst.is_instance and inst.parent is not None else original
+        if owner.hide_render or _hidden_by_collection(owner, view_layer):
             continue
         if obj.type == "LIGHT":
             light = _light(obj, inst.matrix_world)
