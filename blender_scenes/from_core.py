@@ -9,7 +9,6 @@ checked against the very arrays it should give back.
 """
 from __future__ import annotations
 
-import math
 import os
 import sys
 
@@ -51,7 +50,13 @@ def scene_to_blend(core_scene, path: str, resolution=(512, 512)) -> str:
     scene.render.resolution_percentage = 100
     if scene.world is None:
         scene.world = bpy.data.worlds.new("World")
-    scene.world.color = (0, 0, 0)  # no environment light: the VPL pass has none either
+    # No environment light: the VPL pass has none (Blender's default world
+    # emits grey 0.05, which Cycles would bounce into the scene).
+    scene.world.color = (0, 0, 0)
+    if scene.world.node_tree is not None:
+        for node in scene.world.node_tree.nodes:
+            if node.bl_idname == "ShaderNodeBackground":
+                node.inputs["Strength"].default_value = 0.0
     s = core_scene.validate()
     emission = s.emission if s.emission is not None else np.zeros_like(s.albedo)
     keys = np.concatenate([s.albedo, emission], axis=1).round(6)

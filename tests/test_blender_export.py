@@ -105,9 +105,22 @@ def test_holdout_and_material_fallback():
                holdout=int(s.holdout.sum()) if s.holdout is not None else 0)
     """))
     assert len(r["warnings"]) == 1 and "Glassy" in r["warnings"][0] and "grey" in r["warnings"][0]
+    # (read_factory_settings(use_empty=True) gives no world: no world warning)
     assert [0.5, 0.5, 0.5] in r["albedo"] and [0.8, 0.1, 0.1] in r["albedo"]
     assert [2.0, 1.0, 0.0] in r["emission"]
     assert r["holdout"] == 12
+
+
+def test_world_light_is_reported():
+    r = run_bpy(SETUP + textwrap.dedent("""
+        scene.world = bpy.data.worlds.new("W")      # Blender's default: grey 0.05, strength 1
+        s, rep = export_scene(bpy.context)
+        warm = [w for w in rep.warnings if "World" in w]
+        scene.world.node_tree.nodes["Background"].inputs["Strength"].default_value = 0.0
+        s, rep = export_scene(bpy.context)
+        result(first=warm, second=[w for w in rep.warnings if "World" in w])
+    """))
+    assert len(r["first"]) == 1 and r["second"] == []
 
 
 def test_cancel_stops_within_a_second_and_writes_nothing(tmp_path):

@@ -97,3 +97,17 @@ def test_camera_models():
     ortho = Camera(look_at((0, -5, 0), (0, 0, 0)), kind="ORTHO", ortho_scale=2.0)
     o, d, _, _ = ortho.rays(2, 2)
     assert np.allclose(d, [0, 1, 0]) and np.allclose(np.ptp(o[:, 0]), 1.0)
+
+
+def test_render_border_shades_only_inside_and_crops():
+    base = dict(method="wspd", vpls=2000, width=40, height=20, seed=1)
+    full = bake(cornell_box(), Settings(**base)).image
+    part = bake(cornell_box(), Settings(border=(0.25, 0.75, 0.5, 1.0), **base)).image
+    assert part.shape == full.shape
+    assert (part[10:] == 0).all() and (part[:, :10] == 0).all() and (part[:, 30:] == 0).all()
+    np.testing.assert_allclose(part[:10, 10:30], full[:10, 10:30], rtol=1e-5, atol=1e-7)
+    crop = bake(cornell_box(), Settings(border=(0.25, 0.75, 0.5, 1.0), crop=True, **base)).image
+    assert crop.shape == (10, 20, 3)
+    np.testing.assert_allclose(crop, full[:10, 10:30], rtol=1e-5, atol=1e-7)
+    with pytest.raises(InputError, match="border"):
+        Settings(border=(0.5, 0.2, 0, 1), **base).validate()

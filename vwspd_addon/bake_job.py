@@ -70,7 +70,10 @@ def prepare(context, view_layer_name: str | None = None, frame: int | None = Non
     if frame is not None and frame != scene.frame_current:
         scene.frame_set(frame)
     w, h = resolution(scene)
-    settings = settings_of(view_layer, width=w, height=h, **overrides).validate()
+    r = scene.render
+    border = (r.border_min_x, r.border_max_x, r.border_min_y, r.border_max_y) if r.use_border else None
+    settings = settings_of(view_layer, width=w, height=h, border=border, crop=bool(r.use_crop_to_border),
+                           **overrides).validate()
     out_path = expand_path(out or view_layer.vwspd.filepath, scene.frame_current)
     exr.check_writable(out_path)
     core_scene, report = export_scene(context, view_layer)

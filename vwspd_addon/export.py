@@ -107,6 +107,23 @@ def read_material(mat) -> MaterialInfo:
                         f"material {mat.name!r}: its surface is a {kind} node, which vwspd does not read; using grey")
 
 
+def world_emits(world) -> bool:
+    """True when the world lights the scene (the pass leaves that light out)."""
+    if world is None:
+        return False
+    tree = world.node_tree
+    if tree is None:
+        return max(world.color) > 0
+    for node in tree.nodes:
+        if node.bl_idname == "ShaderNodeBackground":
+            colour, strength = node.inputs["Color"], node.inputs["Strength"]
+            if strength.is_linked or colour.is_linked:
+                return True
+            if strength.default_value > 0 and max(colour.default_value[:3]) > 0:
+                return True
+    return False
+
+
 def _hidden_by_collection(obj, view_layer) -> bool:
     """True when every collection holding obj in this view layer is hidden
     from render (or obj is in none that renders)."""
@@ -209,6 +226,9 @@ def export_scene(context, view_layer=None) -> tuple[Scene, ExportReport]:
     depsgraph = view_layer.depsgraph if view_layer != context.view_layer else context.evaluated_depsgraph_get()
     depsgraph.update()
     report = ExportReport()
+    if world_emits(view_layer.world_override or scene.world):
+        report.warnings.append("the World lights this scene, and world light is not part of the V-WSPD pass "
+                               "(Cycles' Diffuse Indirect includes it): set the World's strength to 0 to compare")
     cache: dict[int, dict | None] = {}
     verts, tris, local_tris, albedo, emission, normals, holdout = [], [], [], [], [], [], []
     lights: list[Light] = []

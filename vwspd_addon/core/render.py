@@ -41,6 +41,8 @@ class Settings:
     width: int = 512
     height: int = 512
     threads: int | None = None
+    border: tuple | None = None  # Blender's render border (min_x, max_x, min_y, max_y), 0-1, y up
+    crop: bool = False           # crop the image to the border, as use_crop_to_border
 
     def validate(self) -> "Settings":
         if self.method not in METHODS:
@@ -57,7 +59,21 @@ class Settings:
             raise InputError(f"--resolution {self.width}x{self.height} is empty: use at least 1x1")
         if self.threads is not None and self.threads < 1:
             raise InputError("--threads must be >= 1")
+        if self.border is not None:
+            x0, x1, y0, y1 = self.border
+            if not (0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1):
+                raise InputError("the render border must satisfy 0 <= min < max <= 1 on both axes")
         return self
+
+    def border_pixels(self) -> tuple[slice, slice]:
+        """(rows, columns) of the image inside the render border, rows from the top."""
+        if self.border is None:
+            return slice(0, self.height), slice(0, self.width)
+        x0, x1, y0, y1 = self.border
+        cols = slice(int(round(x0 * self.width)), max(int(round(x1 * self.width)), int(round(x0 * self.width)) + 1))
+        rows = slice(self.height - max(int(round(y1 * self.height)), int(round(y0 * self.height)) + 1),
+                     self.height - int(round(y0 * self.height)))
+        return rows, cols
 
     @property
     def structure_spv(self) -> int:
@@ -183,6 +199,11 @@ def bake(scene: Scene, settings: Settings, progress=None) -> BakeResult:
                                                rays, scene.ray_eps, progress)
         t1 = time.perf_counter()
         hits = primary_hits(scene, rays, settings.width, settings.height)
+        if settings.border is not None:
+            rows, cols = settings.border_pixels()
+            y, x = np.divmod(hits.pixel, settings.width)
+            inside = (y >= rows.start) & (y < rows.stop) & (x >= cols.start) & (x < cols.stop)
+            hits = ShadingPoints(hits.points[inside], hits.normals[inside], hits.pixel[inside])
         stats["primary_seconds"] = time.perf_counter() - t1
         clamp = clamp_distance(scene, len(vpls), settings.clamp)
         shader = Shader(settings.method, vpls, rays, scene.ray_eps, clamp, structure)
@@ -211,7 +232,11 @@ def bake(scene: Scene, settings: Settings, progress=None) -> BakeResult:
         clusters_per_point=shader.clusters / max(1, len(hits.pixel)),
         peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     )
-    return BakeResult(image.reshape(settings.height, settings.width, 3), stats, vpls, structure)
+    image = image.reshape(settings.height, settings.width, 3)
+    if settings.border is not None and settings.crop:
+        rows, cols = settings.border_pixels()
+        image = np.ascontiguousarray(image[rows, cols])
+    return BakeResult(image, stats, vpls, structure)
 
 
 def _unit32(n: np.ndarray) -> np.ndarray:
