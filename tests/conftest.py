@@ -32,3 +32,14 @@ def cornell_rays(cornell):
 
     with RayService(cornell.vertices, cornell.triangles) as rays:
         yield rays
+
+
+@pytest.fixture(scope="session")
+def cornell_blend(tmp_path_factory):
+    """The built-in Cornell box as a .blend, written by blender_scenes/from_core.py."""
+    import subprocess
+
+    path = tmp_path_factory.mktemp("blend") / "cornell.blend"
+    subprocess.run([sys.executable, os.path.join(ROOT, "blender_scenes", "from_core.py"), "cornell", str(path)],
+                   check=True, capture_output=True, timeout=300)
+    return str(path)

@@ -3,7 +3,6 @@ import math
 
 import numpy as np
 import pytest
-import vwspd_native
 
 from vwspd_addon.core.lights import Light
 from vwspd_addon.core.procedural import MeshBuilder

@@ -1,23 +1,11 @@
 """The add-on in real Blender (the bpy module): export, operator, batch."""
 import json
 import os
-import subprocess
-import sys
 
-import numpy as np
 import pytest
 
 from blender_util import cli, run_bpy
-from conftest import ROOT
 from vwspd_addon.core import exr
-
-
-@pytest.fixture(scope="module")
-def cornell_blend(tmp_path_factory):
-    path = tmp_path_factory.mktemp("blend") / "cornell.blend"
-    subprocess.run([sys.executable, os.path.join(ROOT, "blender_scenes", "from_core.py"), "cornell", str(path)],
-                   check=True, capture_output=True, timeout=300)
-    return str(path)
 
 
 def test_export_gives_back_the_core_arrays(cornell_blend):

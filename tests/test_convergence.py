@@ -1,5 +1,4 @@
 """Clustering error against the naive sum, as epsilon and visibility vary."""
-import numpy as np
 import pytest
 
 from vwspd_addon.core.metrics import lab_rmse, rel_l2

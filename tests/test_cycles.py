@@ -1,13 +1,10 @@
 """Against Cycles itself: on the diffuse Cornell box, the naive VPL pass and
 Cycles' 'Diffuse Indirect' pass rendered from the same .blend."""
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
-from conftest import ROOT
 from cycles_util import render_cycles
 from vwspd_addon.core.metrics import lab_rmse
 from vwspd_addon.core.procedural import cornell_box
@@ -18,19 +15,15 @@ RES, SPP = 64, 2048
 
 
 @pytest.fixture(scope="module")
-def cycles(tmp_path_factory):
+def cycles(tmp_path_factory, cornell_blend):
     folder = tmp_path_factory.mktemp("cycles")
-    blend = str(folder / "cornell.blend")
-    subprocess.run([sys.executable, os.path.join(ROOT, "blender_scenes", "from_core.py"), "cornell", blend],
-                   check=True, capture_output=True, timeout=300)
-    return render_cycles(blend, str(folder) + os.sep, RES, SPP)["DiffuseIndirect"]
+    return render_cycles(cornell_blend, str(folder) + os.sep, RES, SPP)["DiffuseIndirect"]
 
 
 def back_wall_mask(scene):
     """Pixels that see the back wall at least 10 cm from its edges."""
     with RayService(scene.vertices, scene.triangles) as rays:
         hits = primary_hits(scene, rays, RES, RES)
-        prim, _, _, _ = rays.intersect(*scene.camera.rays(RES, RES)[:2])
     mask = np.zeros(RES * RES, bool)
     p = hits.points
     inner = (p[:, 0] < -0.1) & (p[:, 0] > -0.45) & (p[:, 2] > 0.1) & (p[:, 2] < 0.45) & (p[:, 1] > 0.55)

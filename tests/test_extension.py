@@ -21,14 +21,6 @@ def extension_zip():
     return zips[-1]
 
 
-@pytest.fixture(scope="module")
-def cornell_blend(tmp_path_factory):
-    path = tmp_path_factory.mktemp("blend") / "cornell.blend"
-    subprocess.run([sys.executable, os.path.join(ROOT, "blender_scenes", "from_core.py"), "cornell", str(path)],
-                   check=True, capture_output=True, timeout=300)
-    return str(path)
-
-
 def user_env(tmp):
     return {f"BLENDER_USER_{k}": os.path.join(tmp, k.lower()) for k in
             ("RESOURCES", "CONFIG", "SCRIPTS", "EXTENSIONS", "DATAFILES")}

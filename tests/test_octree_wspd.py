@@ -1,6 +1,5 @@
 """Octree invariants and WSPD properties on random and adversarial point sets."""
 import numpy as np
-import pytest
 import vwspd_native
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st

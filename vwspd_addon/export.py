@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import bpy
 import numpy as np
 
 from .core.camera import Camera

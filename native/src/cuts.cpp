@@ -68,32 +68,14 @@ int32_t nearest_leaf(const Octree &t, const Vec3 &p, const Vec3 &np) {
     int32_t best[2] = {-1, -1};  // [0] facing np, [1] any
     double best_d2[2] = {std::numeric_limits<double>::infinity(),
                          std::numeric_limits<double>::infinity()};
-    int32_t stack[8 * (kMortonLevels + 2)];
-    int top = 0;
-    stack[top++] = 0;
-    while (top > 0) {
-        const int32_t i = stack[--top];
-        const double lower = std::max(0.0, length(p - t.ball_center(i)) - t.radius[i]);
+    walk_nearest(
+        t, p,
         // A facing VPL is looked for up to 4x the distance of the nearest one.
-        if (lower * lower >= std::min(best_d2[0], 16.0 * best_d2[1])) continue;
-        if (t.is_leaf(i)) {
-            const Vec3 d = p - t.ball_center(i);
-            const double d2 = dot(d, d);
-            const bool facing = dot(t.vpl_nrm(t.rep[i]), np) > 0;
-            if (facing && d2 < best_d2[0]) best_d2[0] = d2, best[0] = i;
+        [&] { return std::min(best_d2[0], 16.0 * best_d2[1]); },
+        [&](int32_t i, double d2) {
+            if (dot(t.vpl_nrm(t.rep[i]), np) > 0 && d2 < best_d2[0]) best_d2[0] = d2, best[0] = i;
             if (d2 < best_d2[1]) best_d2[1] = d2, best[1] = i;
-            continue;
-        }
-        // Push the children farthest first, so the nearest is searched first.
-        const int32_t c0 = t.first_child[i], k = t.child_count[i];
-        std::pair<double, int32_t> kids[8];
-        for (int32_t c = 0; c < k; ++c) {
-            const Vec3 d = p - t.ball_center(c0 + c);
-            kids[c] = {dot(d, d), c0 + c};
-        }
-        std::sort(kids, kids + k, [](auto &a, auto &b) { return a.first > b.first; });
-        for (int32_t c = 0; c < k; ++c) stack[top++] = kids[c].second;
-    }
+        });
     if (best[0] >= 0) return best[0];
     if (best[1] >= 0) return best[1];
     return t.leaf_of[size_t(t.rep[0])];  // not reached for finite, bounded inputs

@@ -60,26 +60,13 @@ namespace {
 
 // Distance from leaf to the nearest other leaf centre (0 when it is alone).
 double nearest_other_leaf(const Octree &t, int32_t leaf) {
-    const Vec3 p = t.ball_center(leaf);
     double best = std::numeric_limits<double>::infinity();
-    int32_t stack[8 * (kMortonLevels + 2)];
-    int top = 0;
-    stack[top++] = 0;
-    while (top > 0) {
-        const int32_t i = stack[--top];
-        const double lower = std::max(0.0, length(p - t.ball_center(i)) - t.radius[i]);
-        if (lower >= best) continue;
-        if (t.is_leaf(i)) {
-            if (i != leaf) best = std::min(best, length(p - t.ball_center(i)));
-            continue;
-        }
-        const int32_t c0 = t.first_child[i], k = t.child_count[i];
-        std::pair<double, int32_t> kids[8];
-        for (int32_t c = 0; c < k; ++c) kids[c] = {length(p - t.ball_center(c0 + c)), c0 + c};
-        std::sort(kids, kids + k, [](auto &a, auto &b) { return a.first > b.first; });
-        for (int32_t c = 0; c < k; ++c) stack[top++] = kids[c].second;
-    }
-    return std::isfinite(best) ? best : 0.0;
+    walk_nearest(
+        t, t.ball_center(leaf), [&] { return best; },
+        [&](int32_t i, double d2) {
+            if (i != leaf) best = std::min(best, d2);
+        });
+    return std::isfinite(best) ? std::sqrt(best) : 0.0;
 }
 
 }  // namespace

@@ -14,7 +14,9 @@
 // the naive reference still sums every one of them.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "common.hpp"
@@ -76,6 +78,35 @@ struct Octree {
     size_t bytes() const;
     void pack_hot();  // fills hot[] from the arrays above
 };
+
+// Best-first walk toward the leaves nearest p: visit(leaf, d2) sees every
+// leaf whose ball may lie nearer than sqrt(bound_d2()), children nearest
+// first.  The depth is at most 21 internal levels, so the explicit stack of
+// 8 x 23 entries cannot overflow (at most 7 siblings wait per level).
+template <class Bound, class Visit>
+void walk_nearest(const Octree &t, const Vec3 &p, Bound &&bound_d2, Visit &&visit) {
+    int32_t stack[8 * (kMortonLevels + 2)];
+    int top = 0;
+    stack[top++] = 0;
+    while (top > 0) {
+        const int32_t i = stack[--top];
+        const double lower = std::max(0.0, length(p - t.ball_center(i)) - t.radius[i]);
+        if (lower * lower >= bound_d2()) continue;
+        if (t.is_leaf(i)) {
+            const Vec3 d = p - t.ball_center(i);
+            visit(i, dot(d, d));
+            continue;
+        }
+        const int32_t c0 = t.first_child[i], k = t.child_count[i];
+        std::pair<double, int32_t> kids[8];
+        for (int32_t c = 0; c < k; ++c) {
+            const Vec3 d = p - t.ball_center(c0 + c);
+            kids[c] = {dot(d, d), c0 + c};
+        }
+        std::sort(kids, kids + k, [](const auto &a, const auto &b) { return a.first > b.first; });
+        for (int32_t c = 0; c < k; ++c) stack[top++] = kids[c].second;
+    }
+}
 
 // Radii of the nodes as shading nodes.  The paper says a leaf cannot have
 // radius 0 there but leaves its value open.  A shading node stands for the

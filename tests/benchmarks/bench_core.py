@@ -76,9 +76,7 @@ def main(argv=None):
 
         for method, spv in (("wspd", 0), ("vwspd", args.spv)):
             log(f"{method}: building")
-            r0 = rays.seconds
             s, st = build_structure(vpls, args.epsilon, spv, 1, rays, scene.ray_eps)
-            build_rays = rays.seconds - r0
             shader = Shader(method, vpls, rays, scene.ray_eps, clamp, s)
             log(f"{method}: rendering")
             r0 = rays.seconds

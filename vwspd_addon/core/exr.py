@@ -80,11 +80,16 @@ def write_pass(path: str, image: np.ndarray, layer: str = DEFAULT_LAYER, pass_na
             spec.attribute(f"vwspd/{key}", float(value))
         else:
             spec.attribute(f"vwspd/{key}", str(value))
-    with _atomic(path, ".exr") as tmp:
+    return _write_image(path, ".exr", spec, img)
+
+
+def _write_image(path: str, suffix: str, spec, pixels) -> str:
+    oiio = _oiio()
+    with _atomic(path, suffix) as tmp:
         out = oiio.ImageOutput.create(tmp)
         if out is None or not out.open(tmp, spec):
             raise OSError(f"cannot write {path}: {oiio.geterror()}")
-        ok = out.write_image(img)
+        ok = out.write_image(pixels)
         out.close()
         if not ok:
             raise OSError(f"cannot write {path}: {out.geterror()}")
@@ -125,12 +130,4 @@ def write_preview(path: str, image: np.ndarray) -> str:
     oiio = _oiio()
     rgb = np.ascontiguousarray(tonemap(image))
     h, w, _ = rgb.shape
-    with _atomic(path, ".png") as tmp:
-        out = oiio.ImageOutput.create(tmp)
-        if out is None or not out.open(tmp, oiio.ImageSpec(w, h, 3, "uint8")):
-            raise OSError(f"cannot write {path}: {oiio.geterror()}")
-        ok = out.write_image(rgb)
-        out.close()
-        if not ok:
-            raise OSError(f"cannot write {path}: {out.geterror()}")
-    return os.path.abspath(path)
+    return _write_image(path, ".png", oiio.ImageSpec(w, h, 3, "uint8"), rgb)
