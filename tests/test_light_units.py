@@ -74,3 +74,40 @@ def test_light_units_match_cycles(name, tmp_path):
     print(f"{name}: ours / Cycles = {ratio:.4f} over {lit.sum()} lit pixels, worst pixel {worst:.4f}")
     assert abs(ratio - 1) < 0.02
     assert worst < 0.05  # per pixel: the spot's blend and the area shapes follow Cycles too
+
+
+def test_emission_strength_is_radiance(tmp_path):
+    """An Emission material of strength S and colour C emits radiance S C
+    (both sides), as the exporter assumes: Cycles' Diffuse Direct under an
+    emissive quad against the emitter model."""
+    mb = MeshBuilder()
+    mb.quad([(-3, -3, 0), (3, -3, 0), (3, 3, 0), (-3, 3, 0)], (1.0, 1.0, 1.0))
+    mb.quad([(-0.3, -0.3, 1), (0.3, -0.3, 1), (0.3, 0.3, 1), (-0.3, 0.3, 1)], (0.0, 0.0, 0.0),
+            emission=(2.0, 1.5, 1.0))
+    v, t, a, e = mb.arrays()
+    cam = Camera(look_at((0, -0.01, 0.9), (0, 0, 0), up=(0, 1, 0)), fov=math.radians(100), clip_start=0.01)
+    scene = Scene(v, t, a, emission=e, lights=[], camera=cam, name="emit")
+    blend = str(tmp_path / "emit.blend")
+    import pickle
+
+    with open(tmp_path / "s.pkl", "wb") as f:
+        pickle.dump(scene, f)
+    code = (f"import sys; sys.path[:0] = [{ROOT!r}, {os.path.join(ROOT, 'blender_scenes')!r}];"
+            "import pickle; from from_core import scene_to_blend;"
+            f"scene_to_blend(pickle.load(open({str(tmp_path / 's.pkl')!r}, 'rb')), {blend!r}, resolution=({RES}, {RES}))")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=300)
+    ref = render_cycles(blend, str(tmp_path) + os.sep, RES, 1024, passes=("Diffuse Direct",))["DiffuseDirect"]
+    scene.validate()
+    with RayService(scene.vertices, scene.triangles) as rays:
+        hits = primary_hits(scene, rays, RES, RES)
+        floor = hits.points[:, 2] < 0.5
+        ours = np.zeros((RES * RES, 3))
+        ours[hits.pixel[floor]] = direct_pass([], rays, hits.points[floor], hits.normals[floor], scene.ray_eps,
+                                              area_samples=2048, scene=scene)
+    ours = ours.reshape(RES, RES, 3)
+    mask = np.zeros(RES * RES, bool)
+    mask[hits.pixel[floor]] = True
+    mask = mask.reshape(RES, RES) & (ref.sum(2) > 0)
+    ratio = ours[mask].sum() / ref[mask].sum()
+    print(f"emission: ours / Cycles = {ratio:.4f} over {mask.sum()} pixels")
+    assert abs(ratio - 1) < 0.02

@@ -22,12 +22,15 @@ def _visible(rays: RayService, p, n, x, eps):
 
 
 def direct_pass(lights: list[Light], rays: RayService, points: np.ndarray, normals: np.ndarray, ray_eps: float,
-                area_samples: int = 256, seed: int = 0) -> np.ndarray:
-    """(m, 3) Diffuse Direct values at the points (normals facing the lit side)."""
+                area_samples: int = 256, seed: int = 0, scene=None) -> np.ndarray:
+    """(m, 3) Diffuse Direct values at the points (normals facing the lit
+    side); with a scene, its emissive triangles too (radiance on both sides)."""
     p = np.asarray(points, np.float64)
     n = np.asarray(normals, np.float64)
     out = np.zeros((len(p), 3))
     rng = np.random.default_rng(seed)
+    if scene is not None and scene.emission is not None:
+        out += _emissive(scene, rays, p, n, ray_eps, area_samples, rng)
     for light in lights:
         light.validate()
         colour = np.asarray(light.color, np.float64)
@@ -70,3 +73,20 @@ def direct_pass(lights: list[Light], rays: RayService, points: np.ndarray, norma
             acc += cos_p * cos_l * vis / dist**2
         out += (radiance * area / area_samples * acc / math.pi)[:, None] * colour
     return out
+
+
+def _emissive(scene, rays, p, n, eps, samples, rng):
+    """Emissive triangles, sampled by area: E = sum L |cos_l| cos_p / d^2 A / N."""
+    tri = np.flatnonzero(scene.emission.sum(axis=1) > 0)
+    area = scene.areas[tri]
+    pick = tri[np.minimum(np.searchsorted(np.cumsum(area) / area.sum(), rng.random(samples)), len(tri) - 1)]
+    su, v = np.sqrt(rng.random(samples)), rng.random(samples)
+    xs = scene.surface_points(pick, su * (1 - v), su * v)
+    ng = scene.face_normals[pick]
+    acc = np.zeros((len(p), 3))
+    for x, nl, k in zip(xs, ng, pick):
+        w, dist, vis = _visible(rays, p, n, np.broadcast_to(x, p.shape), eps)
+        cos_p = np.maximum(np.einsum("ij,ij->i", n, w), 0)
+        cos_l = np.abs(w @ nl)
+        acc += ((cos_p * cos_l * vis / dist**2)[:, None]) * scene.emission[k]
+    return acc * area.sum() / samples / math.pi
