@@ -111,6 +111,26 @@ def test_holdout_and_material_fallback():
     assert r["holdout"] == 12
 
 
+def test_shared_mesh_with_object_materials():
+    r = run_bpy(SETUP + textwrap.dedent("""
+        twin = add(bpy.data.objects.new("twin", cube.data))   # the same mesh datablock
+        twin.location = (3, 0, 0)
+        cube.data.materials.clear()
+        cube.data.materials.append(None)  # one slot, filled per object below
+        for obj, colour in ((cube, (0.9, 0.1, 0.1, 1)), (twin, (0.1, 0.1, 0.9, 1))):
+            m = bpy.data.materials.new(obj.name)
+            m.diffuse_color = colour
+            if m.node_tree:
+                m.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = colour
+            obj.material_slots[0].link = "OBJECT"
+            obj.material_slots[0].material = m
+        s, rep = export_scene(bpy.context)
+        s.validate()
+        result(albedo=sorted(set(map(tuple, np.round(s.albedo.astype(float), 2).tolist()))))
+    """))
+    assert [0.9, 0.1, 0.1] in r["albedo"] and [0.1, 0.1, 0.9] in r["albedo"]
+
+
 def test_world_light_is_reported():
     r = run_bpy(SETUP + textwrap.dedent("""
         scene.world = bpy.data.worlds.new("W")      # Blender's default: grey 0.05, strength 1

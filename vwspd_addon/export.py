@@ -228,7 +228,7 @@ def export_scene(context, view_layer=None) -> tuple[Scene, ExportReport]:
     if world_emits(view_layer.world_override or scene.world):
         report.warnings.append("the World lights this scene, and world light is not part of the V-WSPD pass "
                                "(Cycles' Diffuse Indirect includes it): set the World's strength to 0 to compare")
-    cache: dict[int, dict | None] = {}
+    cache: dict[tuple, dict | None] = {}
     verts, tris, local_tris, albedo, emission, normals, holdout = [], [], [], [], [], [], []
     lights: list[Light] = []
     base = 0
@@ -251,7 +251,9 @@ def export_scene(context, view_layer=None) -> tuple[Scene, ExportReport]:
             continue
         if obj.type not in GEOMETRY_TYPES:
             continue
-        key = obj.data.as_pointer() if obj.data is not None else id(obj)
+        # One read per mesh datablock, unless object-linked materials differ.
+        key = (obj.data.as_pointer() if obj.data is not None else id(obj),
+               tuple(slot.material.as_pointer() if slot.material else 0 for slot in obj.material_slots))
         if key not in cache:
             cache[key] = _mesh_arrays(obj)
         arrays = cache[key]
