@@ -40,3 +40,36 @@ def test_cornell_obj_to_blend_and_bake(tmp_path):
     assert r.returncode == 0, r.stderr
     img, _ = exr.read_pass(str(tmp_path / "p_1.exr"))
     assert img.shape == (32, 32, 3) and np.isfinite(img).all() and img.mean() > 0
+
+
+IGNIS = {  # scene file, triangles (../shared/scenes/README.md), what lights it
+    "veach_ajar": ("veach_ajar/veach_ajar.json", 130_585, "emission"),
+    "fireplace_room": ("fireplace_room/fireplace_room.json", 128_261, "sun+emission"),
+    "sibenik": ("sibenik/church.json", 74_694, "sun"),
+}
+
+
+@pytest.mark.parametrize("name", list(IGNIS))
+def test_ignis_scene_to_blend_and_bake(name, tmp_path):
+    rel, triangles, lit_by = IGNIS[name]
+    path = os.path.join(SHARED, "scenes", rel)
+    if not os.path.exists(path):
+        pytest.skip(f"{path} is not here: the real-scene tests need ../shared/scenes")
+    blend = str(tmp_path / f"{name}.blend")
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "blender_scenes", "import_ignis.py"), path, blend,
+                        "--resolution", "32"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    got = run_bpy(f"""
+        bpy.ops.wm.open_mainfile(filepath={blend!r})
+        from vwspd_addon.export import export_scene
+        s, rep = export_scene(bpy.context)
+        kinds = sorted(l.kind for l in s.lights)
+        emitting = int((s.emission.sum(1) > 0).sum()) if s.emission is not None else 0
+        result(tris=len(s.triangles), kinds=kinds, emitting=emitting)
+    """)
+    assert abs(got["tris"] - triangles) <= 0.01 * triangles
+    assert (got["emitting"] > 0) == ("emission" in lit_by) and (got["kinds"] == ["SUN"]) == ("sun" in lit_by)
+    r = cli("bake", blend, "--vpls", "3000", "--out", str(tmp_path / "p_#.exr"))
+    assert r.returncode == 0, r.stderr
+    img, _ = exr.read_pass(str(tmp_path / "p_1.exr"))
+    assert img.shape == (32, 32, 3) and np.isfinite(img).all() and img.mean() > 0
