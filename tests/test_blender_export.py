@@ -131,6 +131,25 @@ def test_shared_mesh_with_object_materials():
     assert [0.9, 0.1, 0.1] in r["albedo"] and [0.1, 0.1, 0.9] in r["albedo"]
 
 
+def test_image_texture_albedo_is_linear(tmp_path):
+    png = str(tmp_path / "half.png")
+    r = run_bpy(SETUP + textwrap.dedent(f"""
+        img = bpy.data.images.new("half", 4, 4)
+        img.pixels.foreach_set([0.5, 0.5, 0.5, 1.0] * 16)   # sRGB 0.5 is linear 0.214
+        img.filepath_raw, img.file_format = {png!r}, "PNG"
+        img.save()
+        img = bpy.data.images.load({png!r})
+        m = bpy.data.materials.new("Tex")
+        tex = m.node_tree.nodes.new("ShaderNodeTexImage")
+        tex.image = img
+        m.node_tree.links.new(tex.outputs["Color"], m.node_tree.nodes["Principled BSDF"].inputs["Base Color"])
+        cube.data.materials.append(m)
+        s, rep = export_scene(bpy.context)
+        result(albedo=s.albedo[0].tolist(), warnings=rep.warnings)
+    """))
+    assert abs(r["albedo"][0] - 0.214) < 0.01 and r["warnings"] == []
+
+
 def test_world_light_is_reported():
     r = run_bpy(SETUP + textwrap.dedent("""
         scene.world = bpy.data.worlds.new("W")      # Blender's default: grey 0.05, strength 1

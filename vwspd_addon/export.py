@@ -57,9 +57,11 @@ def _image_average(node) -> tuple | None:
     img.pixels.foreach_get(px)
     if px.size == 0:
         return None
-    px = px.reshape(-1, img.channels)
-    rgb = px[:, :3].mean(axis=0)
-    return tuple(float(x) for x in rgb)
+    px = px.reshape(-1, img.channels)[:, :3]
+    if not img.is_float and img.colorspace_settings.name == "sRGB":
+        # 8-bit sRGB pixels come encoded: light is averaged linearly, as Cycles shades.
+        px = np.where(px <= 0.04045, px / 12.92, ((px + 0.055) / 1.055) ** 2.4)
+    return tuple(float(x) for x in px.mean(axis=0))
 
 
 def read_material(mat) -> MaterialInfo:
