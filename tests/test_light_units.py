@@ -2,6 +2,7 @@
 the emitter model that light tracing uses must give Cycles' numbers."""
 import math
 import os
+import pickle
 import subprocess
 import sys
 
@@ -39,6 +40,18 @@ LIGHTS = {
 }
 
 
+def write_blend(scene, folder, name) -> str:
+    """The core scene as a .blend, written by blender_scenes/from_core.py in a bpy process."""
+    blend, pkl = str(folder / f"{name}.blend"), str(folder / f"{name}.pkl")
+    with open(pkl, "wb") as f:
+        pickle.dump(scene, f)
+    code = (f"import sys; sys.path[:0] = [{ROOT!r}, {os.path.join(ROOT, 'blender_scenes')!r}];"
+            "import pickle; from from_core import scene_to_blend;"
+            f"scene_to_blend(pickle.load(open({pkl!r}, 'rb')), {blend!r}, resolution=({RES}, {RES}))")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=300)
+    return blend
+
+
 def plane_scene(light):
     mb = MeshBuilder()
     mb.quad([(-3, -3, 0), (3, -3, 0), (3, 3, 0), (-3, 3, 0)], (1.0, 1.0, 1.0))
@@ -50,15 +63,7 @@ def plane_scene(light):
 @pytest.mark.parametrize("name", list(LIGHTS))
 def test_light_units_match_cycles(name, tmp_path):
     scene = plane_scene(LIGHTS[name])
-    blend = str(tmp_path / f"{name}.blend")
-    code = (f"import sys; sys.path[:0] = [{ROOT!r}, {os.path.join(ROOT, 'blender_scenes')!r}];"
-            "import pickle; from from_core import scene_to_blend;"
-            f"scene_to_blend(pickle.load(open({str(tmp_path / 's.pkl')!r}, 'rb')), {blend!r}, resolution=({RES}, {RES}))")
-    import pickle
-
-    with open(tmp_path / "s.pkl", "wb") as f:
-        pickle.dump(scene, f)
-    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=300)
+    blend = write_blend(scene, tmp_path, name)
     ref = render_cycles(blend, str(tmp_path) + os.sep, RES, 512, passes=("Diffuse Direct",))["DiffuseDirect"]
     scene.validate()
     with RayService(scene.vertices, scene.triangles) as rays:
@@ -87,15 +92,7 @@ def test_emission_strength_is_radiance(tmp_path):
     v, t, a, e = mb.arrays()
     cam = Camera(look_at((0, -0.01, 0.9), (0, 0, 0), up=(0, 1, 0)), fov=math.radians(100), clip_start=0.01)
     scene = Scene(v, t, a, emission=e, lights=[], camera=cam, name="emit")
-    blend = str(tmp_path / "emit.blend")
-    import pickle
-
-    with open(tmp_path / "s.pkl", "wb") as f:
-        pickle.dump(scene, f)
-    code = (f"import sys; sys.path[:0] = [{ROOT!r}, {os.path.join(ROOT, 'blender_scenes')!r}];"
-            "import pickle; from from_core import scene_to_blend;"
-            f"scene_to_blend(pickle.load(open({str(tmp_path / 's.pkl')!r}, 'rb')), {blend!r}, resolution=({RES}, {RES}))")
-    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=300)
+    blend = write_blend(scene, tmp_path, "emit")
     ref = render_cycles(blend, str(tmp_path) + os.sep, RES, 1024, passes=("Diffuse Direct",))["DiffuseDirect"]
     scene.validate()
     with RayService(scene.vertices, scene.triangles) as rays:

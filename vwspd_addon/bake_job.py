@@ -96,8 +96,7 @@ def run(job: Job, progress=None, cancel: threading.Event | None = None) -> BakeR
     s = result.stats
     s.update(frame=job.frame, view_layer=job.view_layer, export_warnings=list(job.report.warnings),
              exported_objects=job.report.objects, exported_instances=job.report.instances)
-    meta = {k: s[k] for k in ("method", "vpl_count", "epsilon", "spv", "seed", "clamp", "build_seconds",
-                              "render_seconds", "shadow_rays", "pairs", "frame")}
+    meta = exr.metadata_of(s)
     s["out"] = exr.write_pass(job.out_path, result.image, layer=job.view_layer, metadata=meta)
     s["total_seconds"] = time.perf_counter() - t0
     return result

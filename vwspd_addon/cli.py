@@ -87,8 +87,7 @@ def bake_command(args) -> int:
         if progress:
             progress.close()
     stats = result.stats
-    meta = {k: stats[k] for k in ("method", "vpl_count", "epsilon", "spv", "seed", "clamp", "scene",
-                                  "build_seconds", "render_seconds", "shadow_rays", "pairs")}
+    meta = exr.metadata_of(stats)
     stats["out"] = exr.write_pass(out, result.image, layer=args.view_layer or exr.DEFAULT_LAYER, metadata=meta)
     if args.preview:
         stats["preview"] = exr.write_preview(args.preview, result.image)

@@ -21,6 +21,15 @@ def _oiio():
     return OpenImageIO
 
 
+# What of a bake's statistics goes into the EXR's vwspd/* attributes.
+METADATA_KEYS = ("scene", "frame", "method", "vpl_count", "epsilon", "spv", "seed", "clamp", "build_seconds",
+                 "render_seconds", "shadow_rays", "pairs")
+
+
+def metadata_of(stats: dict) -> dict:
+    return {k: stats[k] for k in METADATA_KEYS if k in stats}
+
+
 def channel_names(layer: str, pass_name: str = PASS_NAME) -> list[str]:
     """<view layer>.<pass>.<R|G|B>, as Blender's multilayer EXR."""
     return [f"{layer}.{pass_name}.{c}" for c in "RGB"]
