@@ -23,7 +23,10 @@ c.filter_width = 0.01  # the VPL pass samples pixel centres
 sc.render.resolution_x = sc.render.resolution_y = res
 sc.render.resolution_percentage = 100
 vl = sc.view_layers[0]
-vl.use_pass_diffuse_indirect = vl.use_pass_diffuse_direct = True
+flags = {"Diffuse Indirect": "use_pass_diffuse_indirect", "Diffuse Direct": "use_pass_diffuse_direct",
+         "Diffuse Color": "use_pass_diffuse_color", "Depth": "use_pass_z"}
+for p in passes:
+    setattr(vl, flags[p], True)
 tree = bpy.data.node_groups.new("vwspd_check", "CompositorNodeTree")
 sc.compositing_node_group = tree
 rl = tree.nodes.new("CompositorNodeRLayers")

@@ -48,7 +48,7 @@ def expand_path(template: str, frame: int) -> str:
 def settings_of(view_layer, **overrides) -> Settings:
     p = view_layer.vwspd
     values = dict(method=p.method.lower(), vpls=int(p.vpls), epsilon=float(p.epsilon), spv=int(p.spv),
-                  seed=int(p.seed), clamp=float(p.clamp))
+                  seed=int(p.seed), clamp=float(p.clamp), albedo_pass=bool(p.albedo_pass))
     values.update({k: v for k, v in overrides.items() if v is not None})
     return Settings(**values)
 
@@ -97,7 +97,8 @@ def run(job: Job, progress=None, cancel: threading.Event | None = None) -> BakeR
     s.update(frame=job.frame, view_layer=job.view_layer, export_warnings=list(job.report.warnings),
              exported_objects=job.report.objects, exported_instances=job.report.instances)
     meta = exr.metadata_of(s)
-    s["out"] = exr.write_pass(job.out_path, result.image, layer=job.view_layer, metadata=meta)
+    s["out"] = exr.write_pass(job.out_path, result.image, layer=job.view_layer, metadata=meta,
+                              extra=exr.extra_passes(result))
     s["total_seconds"] = time.perf_counter() - t0
     return result
 

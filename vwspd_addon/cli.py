@@ -50,6 +50,8 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--view-layer", default=None, help="view layer (default: the active one; ViewLayer for built-ins)")
     b.add_argument("--preview", default=None, help="also write a tone-mapped PNG here (built-in scenes)")
     b.add_argument("--stats", default=None, help="write the bake's statistics as JSON here")
+    b.add_argument("--albedo-pass", action="store_const", const=True, default=None,
+                   help="also write the albedo at the first hit as the VWSPD_DiffCol pass")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
@@ -88,7 +90,8 @@ def bake_command(args) -> int:
             progress.close()
     stats = result.stats
     meta = exr.metadata_of(stats)
-    stats["out"] = exr.write_pass(out, result.image, layer=args.view_layer or exr.DEFAULT_LAYER, metadata=meta)
+    stats["out"] = exr.write_pass(out, result.image, layer=args.view_layer or exr.DEFAULT_LAYER, metadata=meta,
+                                  extra=exr.extra_passes(result))
     if args.preview:
         stats["preview"] = exr.write_preview(args.preview, result.image)
     if args.stats:
@@ -100,7 +103,7 @@ def bake_command(args) -> int:
 def overrides(args) -> dict:
     """The bake settings given on the command line (None where not given)."""
     return dict(method=args.method, vpls=args.vpls, epsilon=args.epsilon, spv=args.spv, seed=args.seed,
-                clamp=args.clamp)
+                clamp=args.clamp, albedo_pass=args.albedo_pass)
 
 
 def write_json(path: str, data) -> None:

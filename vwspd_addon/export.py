@@ -16,6 +16,7 @@ from .core.camera import Camera
 from .core.errors import InputError
 from .core.lights import Light
 from .core.scene import Scene
+from .core.texture import Texture
 
 GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
 FALLBACK_GREY = (0.5, 0.5, 0.5)   # albedo of surfaces whose material cannot be read
@@ -32,10 +33,24 @@ class ExportReport:
 
 
 @dataclasses.dataclass
+class TextureRef:
+    """An image texture that drives a diffuse colour, and how it is looked up."""
+    image: object          # bpy.types.Image
+    interpolation: str
+    extension: str
+    uv_map: str            # '' for the mesh's active render UV map
+
+    @property
+    def key(self) -> tuple:
+        return (self.image.as_pointer(), self.interpolation, self.extension)
+
+
+@dataclasses.dataclass
 class MaterialInfo:
-    albedo: tuple
+    albedo: tuple          # constant colour, or the texture's mean
     emission: tuple
     warning: str | None = None
+    texture: TextureRef | None = None
 
 
 def _socket_colour(socket):
@@ -47,21 +62,43 @@ def _linked_from(socket):
     return socket.links[0].from_node if socket.is_linked and socket.links else None
 
 
-def _image_average(node) -> tuple | None:
-    """The mean colour of an image texture (the albedo by UV is not sampled
-    yet: the average is what light tracing sees of it)."""
-    img = getattr(node, "image", None)
-    if img is None or not img.has_data and not img.pixels:
+_PIXELS: dict = {}  # image pointer -> linear pixels, for one export
+
+
+def image_pixels(img) -> tuple[np.ndarray, bool] | None:
+    """((h, w, 3) float32 RGB, sRGB-encoded?) of an image, row 0 at the
+    bottom, or None when it has no pixels (a missing file). 8-bit sRGB images
+    stay encoded, as Cycles keeps them: it decodes after filtering."""
+    if img is None:
         return None
-    px = np.empty(len(img.pixels), np.float32)
+    key = img.as_pointer()
+    if key in _PIXELS:
+        return _PIXELS[key]
+    w, h = img.size
+    n = len(img.pixels) if w and h else 0
+    if n == 0 or n != w * h * img.channels or img.channels < 1:
+        return None
+    px = np.empty(n, np.float32)
     img.pixels.foreach_get(px)
-    if px.size == 0:
-        return None
-    px = px.reshape(-1, img.channels)[:, :3]
-    if not img.is_float and img.colorspace_settings.name == "sRGB":
-        # 8-bit sRGB pixels come encoded: light is averaged linearly, as Cycles shades.
-        px = np.where(px <= 0.04045, px / 12.92, ((px + 0.055) / 1.055) ** 2.4)
-    return tuple(float(x) for x in px.mean(axis=0))
+    px = px.reshape(h, w, img.channels)
+    px = np.repeat(px[:, :, :1], 3, axis=2) if img.channels < 3 else px[:, :, :3]
+    srgb = not img.is_float and img.colorspace_settings.name == "sRGB"
+    _PIXELS[key] = found = (np.ascontiguousarray(px, dtype=np.float32), srgb)
+    return found
+
+
+def _texture_ref(node, mat) -> tuple[TextureRef | None, str | None]:
+    """How an Image Texture node is looked up: its UV map (the default one,
+    or a UV Map node's), interpolation and extension."""
+    uv_map, warning = "", None
+    src = node.inputs["Vector"].links[0] if node.inputs["Vector"].is_linked else None
+    if src is not None:
+        if src.from_node.bl_idname == "ShaderNodeUVMap":
+            uv_map = src.from_node.uv_map
+        elif not (src.from_node.bl_idname == "ShaderNodeTexCoord" and src.from_socket.name == "UV"):
+            warning = (f"material {mat.name!r}: the image {node.image.name!r} is placed by a "
+                       f"{src.from_node.bl_idname} node, which vwspd does not read; using the default UV map")
+    return TextureRef(node.image, node.interpolation.upper(), node.extension.upper(), uv_map), warning
 
 
 def read_material(mat) -> MaterialInfo:
@@ -78,17 +115,22 @@ def read_material(mat) -> MaterialInfo:
     node = _linked_from(out.inputs["Surface"]) if out else None
     if node is None:
         return MaterialInfo((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))  # no surface: renders black
-    warning = None
+    warning, texture = None, None
 
-    def colour(socket):
-        nonlocal warning
+    def colour(socket, diffuse=True):
+        nonlocal warning, texture
         src = _linked_from(socket)
         if src is None:
             return _socket_colour(socket)
         if src.bl_idname == "ShaderNodeTexImage":
-            avg = _image_average(src)
-            if avg is not None:
-                return avg
+            found = image_pixels(src.image)
+            if found is not None:
+                if diffuse:  # looked up by UV; an emission texture is averaged
+                    texture, warning = _texture_ref(src, mat)
+                return tuple(float(x) for x in Texture(*found[:1], srgb=found[1]).mean)
+            name = src.image.name if src.image else "none"
+            warning = f"material {mat.name!r}: the image texture ({name}) has no pixels; using grey"
+            return FALLBACK_GREY
         warning = f"material {mat.name!r}: the {socket.name} input is driven by a {src.bl_idname} node, " \
                   f"which vwspd does not read; using grey"
         return FALLBACK_GREY
@@ -97,13 +139,16 @@ def read_material(mat) -> MaterialInfo:
     if kind == "ShaderNodeBsdfPrincipled":
         albedo = colour(node.inputs["Base Color"])
         strength = float(node.inputs["Emission Strength"].default_value)
-        emission = tuple(strength * c for c in colour(node.inputs["Emission Color"])) if strength > 0 else (0.0,) * 3
-        return MaterialInfo(albedo, emission, warning)
+        emission = (tuple(strength * c for c in colour(node.inputs["Emission Color"], diffuse=False))
+                    if strength > 0 else (0.0,) * 3)
+        return MaterialInfo(albedo, emission, warning, texture)
     if kind == "ShaderNodeBsdfDiffuse":
-        return MaterialInfo(colour(node.inputs["Color"]), (0.0, 0.0, 0.0), warning)
+        albedo = colour(node.inputs["Color"])
+        return MaterialInfo(albedo, (0.0, 0.0, 0.0), warning, texture)
     if kind == "ShaderNodeEmission":
         strength = float(node.inputs["Strength"].default_value)
-        return MaterialInfo((0.0, 0.0, 0.0), tuple(strength * c for c in colour(node.inputs["Color"])), warning)
+        emission = tuple(strength * c for c in colour(node.inputs["Color"], diffuse=False))
+        return MaterialInfo((0.0, 0.0, 0.0), emission, warning)
     return MaterialInfo(FALLBACK_GREY, (0.0, 0.0, 0.0),
                         f"material {mat.name!r}: its surface is a {kind} node, which vwspd does not read; using grey")
 
@@ -165,15 +210,47 @@ def _mesh_arrays(obj_eval):
         mesh.corner_normals.foreach_get("vector", corner)
         smooth = bool(np.any(np.abs(corner.reshape(-1, 3) - np.repeat(_poly_normals(mesh), _loop_counts(mesh), 0)) > 1e-6))
         mats = [read_material(slot.material) for slot in obj_eval.material_slots] or [read_material(None)]
+        mat_index = np.clip(mat_index, 0, len(mats) - 1)
+        uv, textured = _corner_uvs(mesh, obj_eval.name, loops, mat_index, mats)
         return {
             "co": co.reshape(-1, 3).astype(np.float64),
             "tri": tri.reshape(-1, 3),
             "normals": corner.reshape(-1, 3)[loops].reshape(-1, 3, 3) if smooth else None,
-            "mat_index": np.clip(mat_index, 0, len(mats) - 1),
+            "mat_index": mat_index,
             "materials": mats,
+            "uv": uv,                # (T, 3, 2) or None when no material here has a texture
+            "textured": textured,    # per material: its texture is looked up by UV here
         }
     finally:
         obj_eval.to_mesh_clear()
+
+
+def _corner_uvs(mesh, name, loops, mat_index, mats):
+    """Corner UVs of the triangles whose material has an image texture, from
+    the UV map that texture uses; None when no material needs any."""
+    textured = [m.texture is not None for m in mats]
+    if not any(textured):
+        return None, textured
+    uv = np.zeros((len(mat_index), 3, 2), np.float32)
+    layers: dict = {}
+    for k, m in enumerate(mats):
+        if m.texture is None or not (mat_index == k).any():
+            continue
+        wanted = m.texture.uv_map
+        layer = mesh.uv_layers.get(wanted) if wanted else next(
+            (l for l in mesh.uv_layers if l.active_render), None)
+        if layer is None:
+            m.warning = m.warning or (f"object {name!r} has no UV map {wanted or ''!r} for the image "
+                                      f"{m.texture.image.name!r}: using its mean colour")
+            textured[k] = False
+            continue
+        if layer.name not in layers:
+            a = np.empty(len(mesh.loops) * 2, np.float32)
+            layer.uv.foreach_get("vector", a)
+            layers[layer.name] = a.reshape(-1, 2)
+        sel = mat_index == k
+        uv[sel] = layers[layer.name][loops.reshape(-1, 3)[sel]]
+    return uv, textured
 
 
 def _poly_normals(mesh):
@@ -231,6 +308,8 @@ def export_scene(context, view_layer=None) -> tuple[Scene, ExportReport]:
         report.warnings.append("the World lights this scene, and world light is not part of the V-WSPD pass "
                                "(Cycles' Diffuse Indirect includes it): set the World's strength to 0 to compare")
     cache: dict[tuple, dict | None] = {}
+    _PIXELS.clear()
+    textures, texture_slots, uvs, tex_index = [], {}, [], []
     verts, tris, local_tris, albedo, emission, normals, holdout = [], [], [], [], [], [], []
     lights: list[Light] = []
     base = 0
@@ -275,6 +354,10 @@ def export_scene(context, view_layer=None) -> tuple[Scene, ExportReport]:
         table_e = np.array([mi.emission for mi in mats], np.float32)
         albedo.append(table_a[arrays["mat_index"]])
         emission.append(table_e[arrays["mat_index"]])
+        table_t = np.array([_texture_slot(mi, ok, textures, texture_slots)
+                            for mi, ok in zip(mats, arrays["textured"])], np.int32)
+        tex_index.append(table_t[arrays["mat_index"]])
+        uvs.append(arrays["uv"])
         is_holdout = bool(getattr(original, "is_holdout", False))
         holdout.append(np.full(len(arrays["tri"]), is_holdout))
         if arrays["normals"] is not None:
@@ -291,11 +374,32 @@ def export_scene(context, view_layer=None) -> tuple[Scene, ExportReport]:
     corner = _corner_normals(verts, local_tris, normals) if any_smooth else None
     alb = np.concatenate(albedo)
     hold = np.concatenate(holdout)
+    tex = np.concatenate(tex_index)
+    uv = None
+    if textures:  # only where a material looks up an image
+        uv = np.concatenate([u if u is not None else np.zeros((len(t), 3, 2), np.float32)
+                             for u, t in zip(uvs, local_tris)])
+    _PIXELS.clear()
     s = Scene(np.concatenate(verts), np.concatenate(tris), alb, emission=np.concatenate(emission),
               corner_normals=corner, holdout=hold if hold.any() else None, lights=lights,
-              camera=_camera(scene, depsgraph), name=scene.name)
+              camera=_camera(scene, depsgraph), name=scene.name,
+              uv=uv, texture_index=tex if textures else None, textures=textures)
     report.triangles = int(sum(len(t) for t in tris))
     return s, report
+
+
+def _texture_slot(mi: MaterialInfo, looked_up: bool, textures: list, slots: dict) -> int:
+    """Index of a material's texture in the scene's table (one entry per
+    image and lookup mode), or -1 for a constant albedo."""
+    if mi.texture is None or not looked_up:
+        return -1
+    key = mi.texture.key
+    if key not in slots:
+        slots[key] = len(textures)
+        pixels, srgb = image_pixels(mi.texture.image)
+        textures.append(Texture(pixels, mi.texture.interpolation, mi.texture.extension,
+                                name=mi.texture.image.name, srgb=srgb))
+    return slots[key]
 
 
 def _corner_normals(verts, local_tris, normals):

@@ -1,6 +1,6 @@
 """The bake settings, stored on each view layer (ViewLayer.vwspd)."""
 import bpy
-from bpy.props import EnumProperty, FloatProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 
 class VWSPD_ViewLayerSettings(bpy.types.PropertyGroup):
@@ -20,6 +20,9 @@ class VWSPD_ViewLayerSettings(bpy.types.PropertyGroup):
     seed: IntProperty(name="Seed", default=0, min=0)
     clamp: FloatProperty(name="Clamp", default=4.0, min=0.0, soft_max=16.0,
                          description="Clamping distance in mean VPL spacings (0: none); hides bright dots in creases")
+    albedo_pass: BoolProperty(name="Albedo Pass", default=False,
+                              description="Also write the diffuse albedo at the first hit (VWSPD_DiffCol), "
+                                          "to multiply the pass by in the compositor, as Cycles' Diffuse Color")
     filepath: StringProperty(name="Output", default="//vwspd/indirect_####.exr", subtype="FILE_PATH",
                              description="EXR per frame: '#' is the frame number, '//' the .blend's folder")
     # The last bake, shown in the panel.

@@ -23,6 +23,7 @@ class VIEWLAYER_PT_vwspd(bpy.types.Panel):
         col.prop(p, "clamp")
         col.prop(p, "seed")
         col.prop(p, "filepath")
+        col.prop(p, "albedo_pass")
         layout.operator("vwspd.bake", icon="RENDER_STILL")
         if p.last_output:
             box = layout.box()

@@ -12,6 +12,7 @@ import numpy as np
 from .errors import InputError
 
 PASS_NAME = "VWSPD_DiffInd"  # our own name: it must not shadow Cycles' 'Diffuse Indirect'
+ALBEDO_PASS = "VWSPD_DiffCol"  # the albedo at the first hit, like Cycles' 'Diffuse Color'
 DEFAULT_LAYER = "ViewLayer"
 
 
@@ -28,6 +29,11 @@ METADATA_KEYS = ("scene", "frame", "method", "vpl_count", "epsilon", "spv", "see
 
 def metadata_of(stats: dict) -> dict:
     return {k: stats[k] for k in METADATA_KEYS if k in stats}
+
+
+def extra_passes(result) -> dict:
+    """The passes of a bake beside the main one: {pass name: image}."""
+    return {} if result.albedo is None else {ALBEDO_PASS: result.albedo}
 
 
 def channel_names(layer: str, pass_name: str = PASS_NAME) -> list[str]:
@@ -69,16 +75,24 @@ def _atomic(path: str, suffix: str):
 
 
 def write_pass(path: str, image: np.ndarray, layer: str = DEFAULT_LAYER, pass_name: str = PASS_NAME,
-               metadata: dict | None = None) -> str:
-    """Writes an (h, w, 3) image as a float EXR; metadata values become
-    'vwspd/<key>' attributes. Returns the absolute path."""
+               metadata: dict | None = None, extra: dict | None = None) -> str:
+    """Writes an (h, w, 3) image as a float EXR, with any extra passes
+    {name: (h, w, 3) image} beside it in the same layer; metadata values
+    become 'vwspd/<key>' attributes. Returns the absolute path."""
     oiio = _oiio()
-    img = np.ascontiguousarray(image, dtype=np.float32)
-    if img.ndim != 3 or img.shape[2] != 3:
-        raise ValueError("image must have shape (height, width, 3)")
-    h, w, _ = img.shape
-    spec = oiio.ImageSpec(w, h, 3, "float")
-    spec.channelnames = tuple(channel_names(layer, pass_name))
+    passes = {pass_name: image, **(extra or {})}
+    planes = []
+    for name, plane in passes.items():
+        plane = np.asarray(plane, dtype=np.float32)
+        if plane.ndim != 3 or plane.shape[2] != 3:
+            raise ValueError(f"pass {name}: image must have shape (height, width, 3)")
+        if plane.shape != np.shape(image):
+            raise ValueError(f"pass {name} is {plane.shape[:2]}, the main pass {np.shape(image)[:2]}")
+        planes.append(plane)
+    img = np.ascontiguousarray(np.concatenate(planes, axis=2))
+    h, w, nc = img.shape
+    spec = oiio.ImageSpec(w, h, nc, "float")
+    spec.channelnames = tuple(c for name in passes for c in channel_names(layer, name))
     spec.attribute("compression", "zip")
     for key, value in (metadata or {}).items():
         if isinstance(value, bool):

@@ -43,6 +43,7 @@ class Settings:
     threads: int | None = None
     border: tuple | None = None  # Blender's render border (min_x, max_x, min_y, max_y), 0-1, y up
     crop: bool = False           # crop the image to the border, as use_crop_to_border
+    albedo_pass: bool = False    # also the diffuse albedo at the first hit, as Cycles' Diffuse Color
 
     def validate(self) -> "Settings":
         if self.method not in METHODS:
@@ -85,6 +86,11 @@ class ShadingPoints:
     points: np.ndarray   # (m, 3) float64
     normals: np.ndarray  # (m, 3) float32, facing the viewer
     pixel: np.ndarray    # (m,) flat pixel index
+    albedo: np.ndarray | None = None  # (m, 3) float32 diffuse albedo, when asked for
+
+    def subset(self, keep: np.ndarray) -> "ShadingPoints":
+        return ShadingPoints(self.points[keep], self.normals[keep], self.pixel[keep],
+                             None if self.albedo is None else self.albedo[keep])
 
 
 def clamp_distance(scene: Scene, vpl_count: int, clamp: float) -> float:
@@ -95,7 +101,7 @@ def clamp_distance(scene: Scene, vpl_count: int, clamp: float) -> float:
     return clamp * math.sqrt(float(scene.areas.sum()) / vpl_count)
 
 
-def primary_hits(scene: Scene, rays: RayService, width: int, height: int) -> ShadingPoints:
+def primary_hits(scene: Scene, rays: RayService, width: int, height: int, albedo: bool = False) -> ShadingPoints:
     if scene.camera is None:
         raise InputError("the scene has no camera: add one and make it the scene's active camera")
     org, dirs, tnear, tfar = scene.camera.rays(width, height)
@@ -111,7 +117,8 @@ def primary_hits(scene: Scene, rays: RayService, width: int, height: int) -> Sha
     ng = np.where((np.einsum("ij,ij->i", ng, d) > 0)[:, None], -ng, ng)
     ns = scene.shading_normals(prim, u, v)
     ns = np.where((np.einsum("ij,ij->i", ns, ng) < 0)[:, None], -ns, ns)
-    return ShadingPoints(scene.surface_points(prim, u, v), _unit32(ns), hit)
+    alb = scene.albedo_at(prim, u, v) if albedo else None
+    return ShadingPoints(scene.surface_points(prim, u, v), _unit32(ns), hit, alb)
 
 
 class Shader:
@@ -180,6 +187,7 @@ class BakeResult:
     stats: dict
     vpls: VPLSet
     structure: vwspd_native.Structure | None
+    albedo: np.ndarray | None = None  # (height, width, 3) float32 when Settings.albedo_pass
 
 
 def bake(scene: Scene, settings: Settings, progress=None) -> BakeResult:
@@ -198,12 +206,11 @@ def bake(scene: Scene, settings: Settings, progress=None) -> BakeResult:
             structure, build = build_structure(vpls, settings.epsilon, settings.structure_spv, settings.seed,
                                                rays, scene.ray_eps, progress)
         t1 = time.perf_counter()
-        hits = primary_hits(scene, rays, settings.width, settings.height)
+        hits = primary_hits(scene, rays, settings.width, settings.height, settings.albedo_pass)
         if settings.border is not None:
             rows, cols = settings.border_pixels()
             y, x = np.divmod(hits.pixel, settings.width)
-            inside = (y >= rows.start) & (y < rows.stop) & (x >= cols.start) & (x < cols.stop)
-            hits = ShadingPoints(hits.points[inside], hits.normals[inside], hits.pixel[inside])
+            hits = hits.subset((y >= rows.start) & (y < rows.stop) & (x >= cols.start) & (x < cols.stop))
         stats["primary_seconds"] = time.perf_counter() - t1
         clamp = clamp_distance(scene, len(vpls), settings.clamp)
         shader = Shader(settings.method, vpls, rays, scene.ray_eps, clamp, structure)
@@ -233,10 +240,16 @@ def bake(scene: Scene, settings: Settings, progress=None) -> BakeResult:
         peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     )
     image = image.reshape(settings.height, settings.width, 3)
+    albedo = None
+    if hits.albedo is not None:
+        albedo = np.zeros((settings.width * settings.height, 3), np.float32)
+        albedo[hits.pixel] = hits.albedo
+        albedo = albedo.reshape(settings.height, settings.width, 3)
     if settings.border is not None and settings.crop:
         rows, cols = settings.border_pixels()
         image = np.ascontiguousarray(image[rows, cols])
-    return BakeResult(image, stats, vpls, structure)
+        albedo = None if albedo is None else np.ascontiguousarray(albedo[rows, cols])
+    return BakeResult(image, stats, vpls, structure, albedo)
 
 
 def _unit32(n: np.ndarray) -> np.ndarray:

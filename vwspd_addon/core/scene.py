@@ -13,6 +13,7 @@ import numpy as np
 from .camera import Camera
 from .errors import InputError
 from .lights import Light
+from .texture import Texture
 
 
 @dataclasses.dataclass
@@ -23,6 +24,12 @@ class Scene:
     emission: np.ndarray | None = None        # (T, 3) float32, radiance W/(m^2 sr), both sides
     corner_normals: np.ndarray | None = None  # (T, 3, 3) float32, shading normals per corner
     holdout: np.ndarray | None = None         # (T,) bool: blocks and reflects light, shaded 0
+    # Image textures of the albedo: where texture_index >= 0 the albedo of a
+    # triangle is textures[texture_index] at its interpolated corner UVs, and
+    # the albedo array holds that texture's mean (what a lookup-free user sees).
+    uv: np.ndarray | None = None              # (T, 3, 2) float32, UV per corner
+    texture_index: np.ndarray | None = None   # (T,) int32, -1 for a constant albedo
+    textures: list[Texture] = dataclasses.field(default_factory=list)
     lights: list[Light] = dataclasses.field(default_factory=list)
     camera: Camera | None = None
     name: str = "scene"
@@ -61,6 +68,7 @@ class Scene:
             holdout = np.asarray(self.holdout, dtype=bool)
             if holdout.shape != (len(t),):
                 raise InputError("holdout must be one flag per triangle")
+        uv, tex_index = self._validate_textures(len(t))
         normals = None
         if self.corner_normals is not None:
             normals = np.asarray(self.corner_normals, dtype=np.float32)
@@ -82,12 +90,15 @@ class Scene:
             emission = None if emission is None else emission[keep]
             normals = None if normals is None else normals[keep]
             holdout = None if holdout is None else holdout[keep]
+            uv = None if uv is None else uv[keep]
+            tex_index = None if tex_index is None else tex_index[keep]
         if normals is not None:
             lengths = np.linalg.norm(normals, axis=2, keepdims=True)
             normals = np.where(lengths > 0, normals / np.maximum(lengths, 1e-30), 0).astype(np.float32)
 
         self.vertices, self.triangles, self.albedo = v, t, albedo
         self.emission, self.corner_normals, self.holdout = emission, normals, holdout
+        self.uv, self.texture_index = uv, tex_index
         self.face_normals = cr / twice_area[:, None]
         self.areas = 0.5 * twice_area
         for light in self.lights:
@@ -97,6 +108,40 @@ class Scene:
         if self.camera is not None:
             self.camera.validate()
         return self
+
+    def _validate_textures(self, count: int):
+        if self.texture_index is None:
+            return None, None
+        idx = np.asarray(self.texture_index)
+        if idx.shape != (count,) or not np.issubdtype(idx.dtype, np.integer):
+            raise InputError("texture_index must be one integer per triangle")
+        if idx.size and (idx.min() < -1 or idx.max() >= len(self.textures)):
+            raise InputError(f"texture_index must lie in [-1, {len(self.textures)}): one texture per index")
+        if not (idx >= 0).any():
+            return None, None  # no triangle is textured: no lookups
+        uv = np.asarray(self.uv, dtype=np.float32) if self.uv is not None else None
+        if uv is None or uv.shape != (count, 3, 2):
+            raise InputError("textured triangles need UVs: a (T, 3, 2) array of corner UVs")
+        if not np.isfinite(uv[idx >= 0]).all():
+            raise InputError("the UVs of textured triangles contain NaN or Inf")
+        for tex in self.textures:
+            tex.validate()
+        return uv, idx.astype(np.int32)
+
+    def albedo_at(self, prim: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """(m, 3) float32 diffuse albedo at barycentric (u, v) of triangles
+        prim: the constant per triangle, or its texture at the interpolated UV."""
+        out = self.albedo[prim].copy()
+        if self.texture_index is None:
+            return out
+        which = self.texture_index[prim]
+        for k in np.unique(which[which >= 0]):
+            sel = np.flatnonzero(which == k)
+            c = self.uv[prim[sel]].astype(np.float64)
+            w0 = (1.0 - u[sel] - v[sel])[:, None]
+            uv = w0 * c[:, 0] + u[sel, None] * c[:, 1] + v[sel, None] * c[:, 2]
+            out[sel] = self.textures[k].sample(uv)
+        return out
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:

@@ -121,7 +121,7 @@ def trace_vpls(scene: Scene, rays: RayService, count: int, seed: int = 0, progre
             # Both normals face the side the light arrives from.
             ng = np.where((np.einsum("ij,ij->i", ng, d) > 0)[:, None], -ng, ng)
             ns = np.where((np.einsum("ij,ij->i", ns, ng) < 0)[:, None], -ns, ns)
-            rho = scene.albedo[prim].astype(np.float64)
+            rho = scene.albedo_at(prim, u, v).astype(np.float64)  # textures looked up by UV
             reflected = flux * rho
             lit = reflected.sum(axis=1) > 0
             chunks.append((p[lit], ns[lit].astype(np.float32), reflected[lit].astype(np.float32),
