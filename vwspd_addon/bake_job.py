@@ -13,6 +13,7 @@ import time
 import bpy
 
 from .core import exr
+from .core.cache import StructureCache
 from .core.errors import InputError
 from .core.render import BakeResult, Settings, bake
 from .export import ExportReport, export_scene
@@ -31,6 +32,8 @@ class Job:
     settings: Settings
     core_scene: object
     report: ExportReport
+    cache: StructureCache | None = None
+    shot: str = ""
 
 
 def expand_path(template: str, frame: int) -> str:
@@ -43,6 +46,45 @@ def expand_path(template: str, frame: int) -> str:
     if not path.lower().endswith(".exr"):
         path += ".exr"
     return os.path.abspath(path)
+
+
+def user_cache_folder() -> str:
+    """Where an unsaved file's cache goes: the extension's user folder, or
+    Blender's temporary folder when not installed as an extension."""
+    try:
+        return bpy.utils.extension_path_user(__package__, path="cache", create=True)
+    except (ValueError, RuntimeError, AttributeError):
+        import tempfile
+
+        return os.path.join(bpy.app.tempdir or tempfile.gettempdir(), "vwspd_cache")
+
+
+def cache_of(view_layer, folder: str | None = None, enabled: bool | None = None) -> StructureCache | None:
+    """The view layer's structure cache (None when switched off)."""
+    p = view_layer.vwspd
+    if not (p.use_cache if enabled is None else enabled):
+        return None
+    folder = folder or p.cache_dir
+    if folder.startswith("//") and not bpy.data.filepath:
+        folder = user_cache_folder()
+    return StructureCache(bpy.path.abspath(folder), int(p.cache_limit_gb * (1 << 30)))
+
+
+_SIZE: dict = {}  # folder -> (time, bytes, entries): the panel redraws often
+
+
+def cache_size(view_layer) -> tuple[str, int, int]:
+    """(folder, bytes, entries) of the view layer's cache, re-read at most every 2 s."""
+    cache = cache_of(view_layer, enabled=True)
+    now = time.monotonic()
+    seen = _SIZE.get(cache.folder)
+    if seen is None or now - seen[0] > 2.0:
+        seen = _SIZE[cache.folder] = (now, *cache.size())
+    return cache.folder, seen[1], seen[2]
+
+
+def forget_cache_size() -> None:
+    _SIZE.clear()
 
 
 def settings_of(view_layer, **overrides) -> Settings:
@@ -60,7 +102,7 @@ def resolution(scene) -> tuple[int, int]:
 
 
 def prepare(context, view_layer_name: str | None = None, frame: int | None = None, out: str | None = None,
-            **overrides) -> Job:
+            cache_dir: str | None = None, use_cache: bool | None = None, **overrides) -> Job:
     scene = context.scene
     name = view_layer_name or context.view_layer.name
     view_layer = scene.view_layers.get(name)
@@ -78,7 +120,9 @@ def prepare(context, view_layer_name: str | None = None, frame: int | None = Non
     exr.check_writable(out_path)
     core_scene, report = export_scene(context, view_layer)
     core_scene.validate()
-    return Job(scene.name, view_layer.name, scene.frame_current, out_path, settings, core_scene, report)
+    shot = f"{bpy.data.filepath}|{scene.name}|{view_layer.name}"
+    return Job(scene.name, view_layer.name, scene.frame_current, out_path, settings, core_scene, report,
+               cache_of(view_layer, cache_dir, use_cache), shot)
 
 
 def run(job: Job, progress=None, cancel: threading.Event | None = None) -> BakeResult:
@@ -90,7 +134,7 @@ def run(job: Job, progress=None, cancel: threading.Event | None = None) -> BakeR
             progress(stage, fraction)
 
     t0 = time.perf_counter()
-    result = bake(job.core_scene, job.settings, report)
+    result = bake(job.core_scene, job.settings, report, cache=job.cache, shot=job.shot)
     if cancel is not None and cancel.is_set():
         raise Cancelled()
     s = result.stats
@@ -100,6 +144,7 @@ def run(job: Job, progress=None, cancel: threading.Event | None = None) -> BakeR
     s["out"] = exr.write_pass(job.out_path, result.image, layer=job.view_layer, metadata=meta,
                               extra=exr.extra_passes(result))
     s["total_seconds"] = time.perf_counter() - t0
+    forget_cache_size()
     return result
 
 
@@ -116,12 +161,22 @@ def finish(context, job: Job, result: BakeResult, load_image: bool = True) -> No
     p.last_pairs = int(min(s["pairs"], 2**31 - 1))
     p.last_vpls = int(s["vpl_count"])
     p.last_output = s["out"]
+    p.last_cache = cache_line(s)
     if load_image:
         img = bpy.data.images.load(s["out"], check_existing=True)
         img.reload()
 
 
+def cache_line(s: dict) -> str:
+    """What the cache did, for the panel and the progress line."""
+    if s.get("cache") == "hit":
+        return f"cache hit (loaded in {s['cache_load_seconds']:.2f} s)"
+    if s.get("cache") == "miss":
+        return f"built: {s.get('cache_reason', 'not cached')}"
+    return "cache off"
+
+
 def summary(result: BakeResult) -> str:
     s = result.stats
-    return (f"frame {s['frame']}: {s['vpl_count']} VPLs, build {s['build_seconds']:.2f} s, "
+    return (f"frame {s['frame']}: {s['vpl_count']} VPLs, {cache_line(s)}, build {s['build_seconds']:.2f} s, "
             f"render {s['render_seconds']:.2f} s, {s['shadow_rays']} shadow rays, {s['pairs']} pairs -> {s['out']}")

@@ -60,7 +60,8 @@ def bake_blend(args) -> int:
         context.scene.render.resolution_percentage = 100
     all_stats = []
     for k, frame in enumerate(frames):
-        job = bake_job.prepare(context, args.view_layer, frame, args.out, **given, threads=args.threads)
+        job = bake_job.prepare(context, args.view_layer, frame, args.out, cache_dir=args.cache,
+                               use_cache=False if args.no_cache else None, **given, threads=args.threads)
         progress = None if args.quiet or not sys.stderr.isatty() else TerminalProgress()
         try:
             result = bake_job.run(job, progress)

@@ -52,6 +52,9 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--stats", default=None, help="write the bake's statistics as JSON here")
     b.add_argument("--albedo-pass", action="store_const", const=True, default=None,
                    help="also write the albedo at the first hit as the VWSPD_DiffCol pass")
+    b.add_argument("--cache", default=None, metavar="DIR",
+                   help="structure cache folder (default: the view layer's for a .blend, none for built-ins)")
+    b.add_argument("--no-cache", action="store_true", help="build the structure, neither reading nor writing the cache")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
@@ -83,8 +86,13 @@ def bake_command(args) -> int:
     given = {k: v for k, v in overrides(args).items() if v is not None}
     settings = Settings(**{"method": method, **given}, width=w, height=h, threads=args.threads).validate()
     progress = None if args.quiet else TerminalProgress()
+    cache = None
+    if args.cache and not args.no_cache:
+        from .core.cache import StructureCache
+
+        cache = StructureCache(args.cache)
     try:
-        result = bake(BUILTIN[args.scene](), settings, progress)
+        result = bake(BUILTIN[args.scene](), settings, progress, cache=cache, shot=f"builtin:{args.scene}")
     finally:
         if progress:
             progress.close()

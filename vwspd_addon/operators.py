@@ -96,4 +96,19 @@ class VWSPD_OT_bake(bpy.types.Operator):
         context.workspace.status_text_set(None)
 
 
-CLASSES = (VWSPD_OT_bake,)
+class VWSPD_OT_clear_cache(bpy.types.Operator):
+    """Remove every cached structure of this view layer's cache folder"""
+
+    bl_idname = "vwspd.clear_cache"
+    bl_label = "Clear Cache"
+    bl_options = {"REGISTER"}
+
+    def execute(self, context):
+        cache = bake_job.cache_of(context.view_layer, enabled=True)
+        freed = cache.clear()
+        bake_job.forget_cache_size()
+        self.report({"INFO"}, f"V-WSPD cache cleared: {freed / 1e6:.1f} MB freed in {cache.folder}")
+        return {"FINISHED"}
+
+
+CLASSES = (VWSPD_OT_bake, VWSPD_OT_clear_cache)

@@ -25,6 +25,15 @@ class VWSPD_ViewLayerSettings(bpy.types.PropertyGroup):
                                           "to multiply the pass by in the compositor, as Cycles' Diffuse Color")
     filepath: StringProperty(name="Output", default="//vwspd/indirect_####.exr", subtype="FILE_PATH",
                              description="EXR per frame: '#' is the frame number, '//' the .blend's folder")
+    use_cache: BoolProperty(name="Cache Structure", default=True,
+                            description="Save the VPLs and pairs once per static shot and reuse them for every "
+                                        "frame and camera move (rebuilt when geometry, materials or lights change)")
+    cache_dir: StringProperty(name="Cache Folder", default="//vwspd_cache/", subtype="DIR_PATH",
+                              description="Folder of the structure cache; '//' is the .blend's folder "
+                                          "(an unsaved file uses the extension's user folder)")
+    cache_limit_gb: FloatProperty(name="Cache Limit", default=4.0, min=0.0, soft_max=64.0, unit="NONE",
+                                  description="Size cap of the cache folder in GB: the least recently used "
+                                              "entries are removed beyond it")
     # The last bake, shown in the panel.
     last_build_seconds: FloatProperty(name="Build", default=0.0, options={"SKIP_SAVE"})
     last_render_seconds: FloatProperty(name="Render", default=0.0, options={"SKIP_SAVE"})
@@ -32,6 +41,7 @@ class VWSPD_ViewLayerSettings(bpy.types.PropertyGroup):
     last_pairs: IntProperty(name="Pairs", default=0, options={"SKIP_SAVE"})
     last_vpls: IntProperty(name="VPLs", default=0, options={"SKIP_SAVE"})
     last_output: StringProperty(name="Last Output", default="", options={"SKIP_SAVE"})
+    last_cache: StringProperty(name="Last Cache", default="", options={"SKIP_SAVE"})
 
 
 CLASSES = (VWSPD_ViewLayerSettings,)

@@ -30,6 +30,33 @@ class VIEWLAYER_PT_vwspd(bpy.types.Panel):
             box.label(text=f"Last bake: {p.last_vpls} VPLs")
             box.label(text=f"Build {p.last_build_seconds:.2f} s, render {p.last_render_seconds:.2f} s")
             box.label(text=f"{p.last_shadow_rays:,} shadow rays, {p.last_pairs:,} pairs")
+            if p.last_cache:
+                box.label(text=f"Structure: {p.last_cache}")
 
 
-CLASSES = (VIEWLAYER_PT_vwspd,)
+class VIEWLAYER_PT_vwspd_cache(bpy.types.Panel):
+    bl_label = "Structure Cache"
+    bl_parent_id = "VIEWLAYER_PT_vwspd"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "view_layer"
+
+    def draw_header(self, context):
+        self.layout.prop(context.view_layer.vwspd, "use_cache", text="")
+
+    def draw(self, context):
+        from . import bake_job
+
+        layout = self.layout
+        layout.use_property_split = True
+        p = context.view_layer.vwspd
+        layout.active = p.use_cache
+        layout.prop(p, "cache_dir")
+        layout.prop(p, "cache_limit_gb")
+        folder, size, entries = bake_job.cache_size(context.view_layer)
+        row = layout.row()
+        row.label(text=f"{size / 1e6:,.1f} MB in {entries} entries")
+        row.operator("vwspd.clear_cache", icon="TRASH")
+
+
+CLASSES = (VIEWLAYER_PT_vwspd, VIEWLAYER_PT_vwspd_cache)

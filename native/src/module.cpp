@@ -142,6 +142,84 @@ nb::tuple rays_to_python(const ShadowRays &r) {
 
 }  // namespace
 
+// Checks the VPL arrays that an octree is built over; returns their count.
+size_t check_vpls(const In<double> &pos, const In<float> &nrm, const In<float> &power) {
+    const size_t n = rows3(pos, "positions");
+    if (n == 0) throw InputError("no VPLs: the structure needs at least one");
+    if (n >= size_t(INT32_MAX) / 2) throw InputError("too many VPLs for one structure");
+    if (rows3(nrm, "normals") != n || rows3(power, "power") != n)
+        throw InputError("positions, normals and power must have the same length");
+    check_finite(pos.data(), 3 * n, "positions");
+    check_unit(nrm.data(), n, "normals");
+    check_finite(power.data(), 3 * n, "power");
+    for (size_t i = 0; i < 3 * n; ++i)
+        if (power.data()[i] < 0) throw InputError("power must be >= 0");
+    return n;
+}
+
+// FNV-1a over the arrays that node ids refer to: two trees with the same
+// value number their nodes alike, so saved pairs stay valid on them.
+template <class T>
+void fnv(uint64_t &h, const std::vector<T> &v) {
+    const auto *b = reinterpret_cast<const unsigned char *>(v.data());
+    for (size_t i = 0; i < v.size() * sizeof(T); ++i) h = (h ^ b[i]) * 0x100000001b3ull;
+}
+
+uint64_t topology_hash(const Octree &t) {
+    uint64_t h = 0xcbf29ce484222325ull;
+    fnv(h, t.parent);
+    fnv(h, t.begin);
+    fnv(h, t.end);
+    fnv(h, t.rep);
+    fnv(h, t.order);
+    return h;
+}
+
+// Checks saved pairs against a tree (offsets[0] and offsets[k] already
+// checked): every pair must be one the WSPD could have made, B a node
+// disjoint from A (neither holds the other) and well separated from it
+// unless both are leaves (near-coincident buckets).  Returns the error of
+// the lowest failing node, "" when all hold.
+std::string check_saved_pairs(const Octree &t, const int64_t *off, const int32_t *tgt, double eps,
+                              int threads) {
+    const size_t k = size_t(t.nodes());
+    constexpr size_t kChunk = 4096;
+    std::atomic<size_t> next{0};
+    std::mutex m;
+    size_t worst = SIZE_MAX;
+    std::string error;
+    auto fail = [&](size_t a, std::string msg) {
+        std::lock_guard lock(m);
+        if (a < worst) worst = a, error = std::move(msg);
+    };
+    run_parallel(threads, [&] {
+        for (size_t lo; (lo = next.fetch_add(kChunk)) < k;) {
+            for (size_t a = lo; a < std::min(k, lo + kChunk); ++a) {
+                if (off[a] < 0 || off[a + 1] < off[a] || off[a + 1] > off[k]) {
+                    fail(a, "pair offsets must not decrease (node " + std::to_string(a) + ")");
+                    break;
+                }
+                const int32_t ia = int32_t(a);
+                for (int64_t j = off[a]; j < off[a + 1]; ++j) {
+                    const int32_t b = tgt[j];
+                    if (b < 0 || size_t(b) >= k) {
+                        fail(a, "pair target " + std::to_string(j) + " is not a node");
+                        break;
+                    }
+                    const bool disjoint = t.end[ia] <= t.begin[b] || t.end[b] <= t.begin[ia];
+                    const bool leaves = t.is_leaf(ia) && t.is_leaf(b);
+                    if (!disjoint || !(leaves || well_separated(t, ia, b, eps))) {
+                        fail(a, "pair " + std::to_string(j) + " (" + std::to_string(a) + ", " +
+                                    std::to_string(b) + ") is not a well-separated pair of this tree");
+                        break;
+                    }
+                }
+            }
+        }
+    });
+    return error;
+}
+
 // The built structure: octree, candidate ws-pairs, and pairs(A) once decided.
 struct Structure {
     Octree tree;
@@ -197,17 +275,8 @@ NB_MODULE(vwspd_native, m) {
             "build",
             [](In<double> pos, In<float> nrm, In<float> power, double epsilon, uint64_t seed,
                int threads) {
-                const size_t n = rows3(pos, "positions");
-                if (n == 0) throw InputError("no VPLs: the structure needs at least one");
-                if (n >= size_t(INT32_MAX) / 2) throw InputError("too many VPLs for one structure");
-                if (rows3(nrm, "normals") != n || rows3(power, "power") != n)
-                    throw InputError("positions, normals and power must have the same length");
+                const size_t n = check_vpls(pos, nrm, power);
                 check_eps(epsilon);
-                check_finite(pos.data(), 3 * n, "positions");
-                check_unit(nrm.data(), n, "normals");
-                check_finite(power.data(), 3 * n, "power");
-                for (size_t i = 0; i < 3 * n; ++i)
-                    if (power.data()[i] < 0) throw InputError("power must be >= 0");
                 auto *s = new Structure();
                 try {
                     nb::gil_scoped_release release;
@@ -223,6 +292,59 @@ NB_MODULE(vwspd_native, m) {
             "positions"_a, "normals"_a, "power"_a, "epsilon"_a, "seed"_a = 0, "threads"_a = 0,
             nb::rv_policy::take_ownership,
             "Compressed octree over the VPLs and the candidate ws-pairs (Algorithm 1).")
+        .def_static(
+            "from_pairs",
+            [](In<double> pos, In<float> nrm, In<float> power, double epsilon, uint64_t seed,
+               In<int64_t> offsets, In<int32_t> targets, int threads) {
+                const size_t n = check_vpls(pos, nrm, power);
+                check_eps(epsilon);
+                if (offsets.ndim() != 1 || targets.ndim() != 1)
+                    throw InputError("pair offsets and targets must be 1-D arrays");
+                auto s = std::make_unique<Structure>();
+                {
+                    nb::gil_scoped_release release;
+                    s->epsilon = epsilon;
+                    s->tree = build_octree(pos.data(), nrm.data(), power.data(), int32_t(n), seed);
+                }
+                const Octree &t = s->tree;
+                const size_t k = size_t(t.nodes()), m = targets.shape(0);
+                const int64_t *off = offsets.data();
+                const int32_t *tgt = targets.data();
+                if (offsets.shape(0) != k + 1)
+                    throw InputError("pair offsets must have one entry per node plus one (" +
+                                     std::to_string(k + 1) + "), got " +
+                                     std::to_string(offsets.shape(0)));
+                if (off[0] != 0 || off[k] != int64_t(m))
+                    throw InputError("pair offsets must start at 0 and end at the number of targets");
+                std::string error;
+                {
+                    nb::gil_scoped_release release;
+                    error = check_saved_pairs(t, off, tgt, epsilon, thread_count(threads));
+                    if (error.empty()) {
+                        s->pairs.offsets.assign(off, off + k + 1);
+                        s->pairs.targets.assign(tgt, tgt + m);
+                        s->has_pairs = true;
+                        s->candidates_released = true;
+                    }
+                }
+                if (!error.empty()) throw InputError(error);
+                return s.release();
+            },
+            "positions"_a, "normals"_a, "power"_a, "epsilon"_a, "seed"_a, "pair_offsets"_a.noconvert(),
+            "pair_targets"_a.noconvert(), "threads"_a = 0, nb::rv_policy::take_ownership,
+            "A structure from saved pairs: the octree is rebuilt from the VPLs (it is "
+            "deterministic, so node ids match the saved ones when topology_hash does), and "
+            "every pair is checked to be a well-separated pair of that tree.")
+        .def(
+            "pair_arrays",
+            [](const Structure &s) {
+                s.require_pairs();
+                return nb::make_tuple(copy_numpy(s.pairs.offsets, {s.pairs.offsets.size()}),
+                                      copy_numpy(s.pairs.targets, {s.pairs.targets.size()}));
+            },
+            "Copies of pairs(A) as CSR: (offsets per node + 1, target nodes).")
+        .def_prop_ro("topology_hash", [](const Structure &s) { return topology_hash(s.tree); },
+                     "Hash of the node numbering (parents, ranges, representatives, VPL order).")
         .def(
             "set_pairs",
             [](Structure &s, std::optional<In<uint8_t>> accepted) {

@@ -24,7 +24,7 @@ def _oiio():
 
 # What of a bake's statistics goes into the EXR's vwspd/* attributes.
 METADATA_KEYS = ("scene", "frame", "method", "vpl_count", "epsilon", "spv", "seed", "clamp", "build_seconds",
-                 "render_seconds", "shadow_rays", "pairs")
+                 "render_seconds", "shadow_rays", "pairs", "structure_hash", "cache", "cache_load_seconds")
 
 
 def metadata_of(stats: dict) -> dict:

@@ -15,11 +15,13 @@ import math
 import resource
 import threading
 import time
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import vwspd_native
 
+from .cache import StructureCache, cache_key
 from .errors import InputError
 from .rays import RayService
 from .scene import Scene
@@ -190,21 +192,20 @@ class BakeResult:
     albedo: np.ndarray | None = None  # (height, width, 3) float32 when Settings.albedo_pass
 
 
-def bake(scene: Scene, settings: Settings, progress=None) -> BakeResult:
-    """The whole pass: VPLs, structure, primary hits, shading."""
+def bake(scene: Scene, settings: Settings, progress=None, cache: StructureCache | None = None,
+         shot: str = "") -> BakeResult:
+    """The whole pass: VPLs and structure (from the cache when it holds
+    them), primary hits, shading. shot names the scene for the cache's
+    explanations of a miss."""
     settings.validate()
     scene.validate()
     if scene.camera is None:
         raise InputError("the scene has no camera: add one and make it the scene's active camera")
     stats: dict = {"scene": scene.name, "triangles": int(len(scene.triangles))}
+    key = cache_key(scene, settings)
+    stats["structure_hash"] = key.digest[:16]
     with RayService(scene.vertices, scene.triangles, settings.threads) as rays:
-        t0 = time.perf_counter()
-        vpls = trace_vpls(scene, rays, settings.vpls, settings.seed, progress)
-        stats["vpl_seconds"] = time.perf_counter() - t0
-        structure, build = None, BuildStats()
-        if settings.method != "naive" and len(vpls):
-            structure, build = build_structure(vpls, settings.epsilon, settings.structure_spv, settings.seed,
-                                               rays, scene.ray_eps, progress)
+        vpls, structure, build = _vpls_and_structure(scene, settings, rays, key, cache, shot, stats, progress)
         t1 = time.perf_counter()
         hits = primary_hits(scene, rays, settings.width, settings.height, settings.albedo_pass)
         if settings.border is not None:
@@ -222,6 +223,8 @@ def bake(scene: Scene, settings: Settings, progress=None) -> BakeResult:
         threads = rays.threads
     image = np.zeros((settings.width * settings.height, 3), np.float32)
     image[hits.pixel] = values
+    if not np.isfinite(image).all():  # never hand a silently wrong image on
+        raise RuntimeError("the pass has NaN or Inf pixels: please report this scene")
     pixels = settings.width * settings.height
     stats.update(
         method=settings.method, vpl_count=len(vpls), light_paths=vpls.paths, epsilon=settings.epsilon,
@@ -250,6 +253,44 @@ def bake(scene: Scene, settings: Settings, progress=None) -> BakeResult:
         image = np.ascontiguousarray(image[rows, cols])
         albedo = None if albedo is None else np.ascontiguousarray(albedo[rows, cols])
     return BakeResult(image, stats, vpls, structure, albedo)
+
+
+def _vpls_and_structure(scene, settings, rays, key, cache, shot, stats, progress):
+    """From the cache on a hit; else traced and built (and cached)."""
+    if cache is not None:
+        entry, why = cache.load(key, shot, rays.threads)
+        if entry is not None:
+            b = entry.build
+            stats.update(cache="hit", cache_load_seconds=entry.load_seconds, cache_file=entry.path,
+                         vpl_seconds=0.0, cached_build_seconds=float(b.get("total_seconds", 0.0)))
+            build = BuildStats(**{f.name: b[f.name] for f in dataclasses.fields(BuildStats)
+                                  if isinstance(b.get(f.name), (int, float))})
+            build.build_seconds = build.octree_wspd_seconds = 0.0
+            build.visibility_seconds = build.visibility_ray_seconds = 0.0
+            if entry.structure is not None:
+                build.structure_bytes = entry.structure.nbytes
+            return entry.vpls, entry.structure, build
+        stats.update(cache="miss", cache_reason=why)
+    else:
+        stats["cache"] = "off"
+    t0 = time.perf_counter()
+    vpls = trace_vpls(scene, rays, settings.vpls, settings.seed, progress)
+    stats["vpl_seconds"] = time.perf_counter() - t0
+    structure, build = None, BuildStats()
+    if settings.method != "naive" and len(vpls):
+        structure, build = build_structure(vpls, settings.epsilon, settings.structure_spv, settings.seed,
+                                           rays, scene.ray_eps, progress)
+    if cache is not None and len(vpls):
+        t1 = time.perf_counter()
+        record = {**dataclasses.asdict(build), "vpl_seconds": stats["vpl_seconds"],
+                  "total_seconds": stats["vpl_seconds"] + build.build_seconds}
+        note = cache.store(key, vpls, structure, record, shot)
+        stats["cache_store_seconds"] = time.perf_counter() - t1
+        stats["cache_file"] = cache.path(key)
+        if note:
+            stats["cache_note"] = note
+            warnings.warn(note, stacklevel=3)
+    return vpls, structure, build
 
 
 def _unit32(n: np.ndarray) -> np.ndarray:
