@@ -226,7 +226,7 @@ def read_header(path: str) -> dict:
             raise CacheError("its header is too long")
         try:
             return json.loads(f.read(n))
-        except (ValueError, UnicodeDecodeError):
+        except (ValueError, UnicodeDecodeError, RecursionError):
             raise CacheError("its header is not valid JSON") from None
 
 
@@ -249,7 +249,7 @@ def read_entry(path: str, key: CacheKey, threads: int | None = None) -> CachedSt
         raise CacheError("truncated (its header runs past the end)")
     try:
         header = json.loads(bytes(buf[pre:pre + hlen]))
-    except (ValueError, UnicodeDecodeError):
+    except (ValueError, UnicodeDecodeError, RecursionError):
         raise CacheError("its header is not valid JSON") from None
     if not isinstance(header, dict):
         raise CacheError("its header is not a JSON object")
@@ -279,7 +279,7 @@ def _arrays(header: dict, buf: np.ndarray, start: int, end: int) -> dict:
         try:
             name, dtype, shape = t["name"], np.dtype(t["dtype"]), tuple(int(s) for s in t["shape"])
             offset, nbytes = int(t["offset"]), int(t["nbytes"])
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, OverflowError):
             raise CacheError("its array table is malformed") from None
         if name not in allowed or dtype.str != allowed[name] or name in out:
             raise CacheError(f"unexpected array {name!r} ({dtype.str})")
