@@ -96,8 +96,11 @@ def test_naive_matches_numpy_sum(cornell, cornell_rays):
         cos_p = w @ n[i].astype(np.float64)
         cos_x = -np.einsum("ij,ij->i", w, vpls.normals.astype(np.float64))
         ok = (cos_p > 0) & (cos_x > 0)
+        # From eps off the point to eps off the VPL, both along their normals.
         org = (p[i] + n[i] * eps)[None, :].repeat(ok.sum(), 0)
-        occl = cornell_rays.occluded(org, w[ok], dist[ok] - 2 * eps)
+        seg = vpls.positions[ok] + vpls.normals[ok] * eps - org
+        length = np.linalg.norm(seg, axis=1)
+        occl = cornell_rays.occluded(org, seg / length[:, None], length)
         g = cos_p[ok] * cos_x[ok] / (math.pi**2 * dist[ok] ** 2)
         want[i] = ((g * (occl == 0))[:, None] * vpls.power[ok]).sum(0)
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-7 * want.max())

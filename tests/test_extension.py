@@ -40,6 +40,9 @@ def test_install_enable_bake_disable(extension_zip, cornell_blend, tmp_path):
         p.vpls, p.filepath = 3000, {out!r}
         baked = sorted(bpy.ops.vwspd.bake())
         module_file = sys.modules[name].__file__
+        # An unsaved file's structure cache lives in the extension's user folder.
+        bpy.ops.wm.read_homefile(use_empty=True)
+        unsaved_cache = sys.modules[name + ".bake_job"].cache_of(bpy.context.view_layer).folder
         import glob, os, subprocess
         # While enabled, its wheels sit in the extensions' site-packages: they
         # must work on their own, without the development venv's copies.
@@ -65,12 +68,13 @@ def test_install_enable_bake_disable(extension_zip, cornell_blend, tmp_path):
         left = sorted(n for n in before - set(dir(bpy.types)) if "vwspd" in n.lower())
         result(status=sorted(status), enabled=enabled, baked=baked, module=module_file, cycles=cycles,
                still=hasattr(bpy.types.ViewLayer, "vwspd"), left=left, site=site,
-               alone=[alone.returncode, alone.stdout.strip(), alone.stderr[-1500:]])
+               alone=[alone.returncode, alone.stdout.strip(), alone.stderr[-1500:]], unsaved_cache=unsaved_cache)
     """, env=user_env(str(tmp_path)))
     assert r["status"] == ["FINISHED"] and r["enabled"] and r["baked"] == ["FINISHED"]
     assert r["module"].startswith(str(tmp_path)), "the installed copy is the one enabled"
     assert r["cycles"] == [[False, False], [True, True]] * 2 and not r["still"]
     assert os.path.exists(str(tmp_path / "ext_1.exr"))
     assert r["site"], "the wheels were installed for the extension"
+    assert r["unsaved_cache"].startswith(str(tmp_path)) and "vwspd" in r["unsaved_cache"], r["unsaved_cache"]
     code, out, err = r["alone"]
     assert code == 0 and int(out) > 0, err

@@ -35,17 +35,24 @@ void ShadowRays::grow() {
     count = keep;
 }
 
-void ShadowRays::push(const Vec3 &p, const Vec3 &np, const Vec3 &d, double dist, double eps,
+void ShadowRays::push(const Vec3 &p, const Vec3 &np, const Vec3 &x, const Vec3 &nx, double eps,
                       const double c[3], int32_t pt) {
-    // Leave both surfaces by eps: the origin along the shading normal, the end
-    // short of the light by the same amount.
+    // Leave both surfaces by eps along their normals and aim from one offset
+    // point to the other.  (Shortening the unoffset segment instead ends the
+    // ray behind the light's own surface when the two surfaces face each
+    // other at a grazing angle: the VPL then shadows itself.  That lost 4% of
+    // the second bounce on the Cornell box, where the tall block's back face
+    // and the back wall face each other.)
     const Vec3 o = p + np * eps;
+    const Vec3 seg = (x + nx * eps) - o;
+    const double len = length(seg);
+    const Vec3 d = len > 0 ? seg * (1.0 / len) : np;
     const size_t k = count++;
     float *po = org.get() + 3 * k, *pd = dir.get() + 3 * k, *pc = contrib.get() + 3 * k;
     po[0] = float(o.x), po[1] = float(o.y), po[2] = float(o.z);
     pd[0] = float(d.x), pd[1] = float(d.y), pd[2] = float(d.z);
     pc[0] = float(c[0]), pc[1] = float(c[1]), pc[2] = float(c[2]);
-    tfar[k] = float(std::max(dist - 2 * eps, 0.0));
+    tfar[k] = float(len);
     point[k] = pt;
 }
 
@@ -95,7 +102,7 @@ void cut_rays(const Octree &t, const PairsCSR &pairs, const double *p, const flo
             if (contribution(x, n, load3(h.rep_pos), load3(h.rep_nrm), h.intensity,
                              sp.clamp_distance, val, dir, dist)) {
                 if (out.count == out.capacity) out.grow();
-                out.push(x, n, dir, dist, sp.ray_eps, val, i);
+                out.push(x, n, load3(h.rep_pos), load3(h.rep_nrm), sp.ray_eps, val, i);
             }
         });
         clusters[i] = count;
@@ -113,7 +120,8 @@ void naive_rays(const double *vpos, const float *vnrm, const float *vpow, int32_
             Vec3 dir;
             if (contribution(x, nx, load3(vpos + 3 * size_t(s)), load3(vnrm + 3 * size_t(s)),
                              vpow + 3 * size_t(s), sp.clamp_distance, val, dir, dist))
-                out.push(x, nx, dir, dist, sp.ray_eps, val, i);
+                out.push(x, nx, load3(vpos + 3 * size_t(s)), load3(vnrm + 3 * size_t(s)), sp.ray_eps,
+                         val, i);
         }
     }
 }

@@ -32,7 +32,8 @@ struct ShadowRays {
     size_t size() const { return count; }
     void reserve(size_t n);  // also resets count to 0
     void grow();             // doubles the storage, keeping the rays
-    void push(const Vec3 &p, const Vec3 &np, const Vec3 &dir, double dist, double eps,
+    // A ray from p (normal np) to the light at x (normal nx), both offset by eps.
+    void push(const Vec3 &p, const Vec3 &np, const Vec3 &x, const Vec3 &nx, double eps,
               const double c[3], int32_t pt);
 };
 
