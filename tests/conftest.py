@@ -43,3 +43,7 @@ def cornell_blend(tmp_path_factory):
     subprocess.run([sys.executable, os.path.join(ROOT, "blender_scenes", "from_core.py"), "cornell", str(path)],
                    check=True, capture_output=True, timeout=300)
     return str(path)
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "slow: a bounded-size case that takes tens of seconds (still in the suite)")

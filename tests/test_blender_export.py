@@ -190,3 +190,17 @@ def test_cancel_stops_within_a_second_and_writes_nothing(tmp_path):
     """))
     assert r["outcome"] == "cancelled" and r["stop"] < 1.0
     assert os.listdir(tmp_path) == []
+
+
+def test_far_from_the_origin_warns_about_float32():
+    r = run_bpy(SETUP + textwrap.dedent("""
+        s, rep = export_scene(bpy.context)
+        near = [w for w in rep.warnings if "float32" in w]
+        for o in (cube, cam, lamp):
+            o.location.x += 1e6
+        s, rep = export_scene(bpy.context)
+        far = [w for w in rep.warnings if "float32" in w]
+        result(near=near, far=far)
+    """))
+    assert r["near"] == []
+    assert len(r["far"]) == 1 and "move the shot nearer to the origin" in r["far"][0]

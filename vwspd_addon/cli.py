@@ -55,6 +55,8 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--cache", default=None, metavar="DIR",
                    help="structure cache folder (default: the view layer's for a .blend, none for built-ins)")
     b.add_argument("--no-cache", action="store_true", help="build the structure, neither reading nor writing the cache")
+    b.add_argument("--memory-budget", type=float, default=None, metavar="GB",
+                   help="refuse a bake expected to need more memory than this (default: 80%% of RAM)")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
@@ -111,7 +113,8 @@ def bake_command(args) -> int:
 def overrides(args) -> dict:
     """The bake settings given on the command line (None where not given)."""
     return dict(method=args.method, vpls=args.vpls, epsilon=args.epsilon, spv=args.spv, seed=args.seed,
-                clamp=args.clamp, albedo_pass=args.albedo_pass)
+                clamp=args.clamp, albedo_pass=args.albedo_pass,
+                memory_budget=None if args.memory_budget is None else int(args.memory_budget * 2**30))
 
 
 def write_json(path: str, data) -> None:

@@ -385,7 +385,24 @@ def export_scene(context, view_layer=None) -> tuple[Scene, ExportReport]:
               camera=_camera(scene, depsgraph), name=scene.name,
               uv=uv, texture_index=tex if textures else None, textures=textures)
     report.triangles = int(sum(len(t) for t in tris))
+    warning = precision_warning(s.vertices)
+    if warning:
+        report.warnings.append(warning)
     return s, report
+
+
+def precision_warning(vertices: np.ndarray) -> str | None:
+    """Blender keeps positions and object matrices in float32: far from the
+    origin neighbouring objects may be placed a float32 step apart, which the
+    bake (working in a frame centred on the scene) cannot undo."""
+    far = float(np.abs(vertices).max())
+    size = float(np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0)))
+    step = far * 2.0 ** -24
+    if step > 1e-5 * size:
+        return (f"the scene lies {far:.3g} units from the origin, where Blender's float32 positions are "
+                f"{step:.2g} units apart ({step / max(size, 1e-30):.1e} of the scene's size): expect cracks "
+                f"and light leaks between objects; move the shot nearer to the origin")
+    return None
 
 
 def _texture_slot(mi: MaterialInfo, looked_up: bool, textures: list, slots: dict) -> int:

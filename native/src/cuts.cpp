@@ -100,7 +100,7 @@ void cut_rays(const Octree &t, const PairsCSR &pairs, const double *p, const flo
             double val[3], dist;
             Vec3 dir;
             if (contribution(x, n, load3(h.rep_pos), load3(h.rep_nrm), h.intensity,
-                             sp.clamp_distance, val, dir, dist)) {
+                             sp.min_distance(), val, dir, dist)) {
                 if (out.count == out.capacity) out.grow();
                 out.push(x, n, load3(h.rep_pos), load3(h.rep_nrm), sp.ray_eps, val, i);
             }
@@ -119,7 +119,7 @@ void naive_rays(const double *vpos, const float *vnrm, const float *vpow, int32_
             double val[3], dist;
             Vec3 dir;
             if (contribution(x, nx, load3(vpos + 3 * size_t(s)), load3(vnrm + 3 * size_t(s)),
-                             vpow + 3 * size_t(s), sp.clamp_distance, val, dir, dist))
+                             vpow + 3 * size_t(s), sp.min_distance(), val, dir, dist))
                 out.push(x, nx, load3(vpos + 3 * size_t(s)), load3(vnrm + 3 * size_t(s)), sp.ray_eps,
                          val, i);
         }

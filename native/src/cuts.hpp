@@ -17,6 +17,11 @@ struct ShadeParams {
     double epsilon = 0.25;     // separation, for the refinement of zeta_p
     double ray_eps = 1e-4;     // origin offset along the normals
     double clamp_distance = 0; // contributions use 1 / max(d, clamp)^2
+    // The distance below which 1/d^2 stops growing even without clamping:
+    // the ray offset, below which no shadow ray can be told apart from the
+    // surfaces anyway.  It keeps every contribution finite in float32 (a VPL
+    // 1e-20 from the point would give 1e40), and scales with the scene.
+    double min_distance() const { return std::max(clamp_distance, ray_eps); }
 };
 
 // Shadow rays with the unoccluded contribution each would add to its point:

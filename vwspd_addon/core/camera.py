@@ -79,8 +79,12 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     """Camera-to-world matrix of a camera at eye looking at target (Blender axes)."""
     eye, target, up = (np.asarray(a, dtype=np.float64) for a in (eye, target, up))
     back = eye - target
+    if not np.linalg.norm(back) > 0:
+        raise InputError("look_at: the eye and the target are the same point")
     back /= np.linalg.norm(back)
     right = np.cross(up, back)
+    if np.linalg.norm(right) < 1e-9:  # looking along up: any right angle will do
+        right = np.cross((0.0, 1.0, 0.0) if abs(back[1]) < 0.9 else (1.0, 0.0, 0.0), back)
     right /= np.linalg.norm(right)
     m = np.eye(4)
     m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = right, np.cross(back, right), back, eye

@@ -25,7 +25,7 @@ from .cache import StructureCache, cache_key
 from .errors import InputError
 from .rays import RayService
 from .scene import Scene
-from .structure import BuildStats, build_structure
+from .structure import BuildStats, build_structure, check_budget
 from .vpl import VPLSet, trace_vpls
 
 METHODS = ("naive", "wspd", "vwspd")
@@ -46,6 +46,7 @@ class Settings:
     border: tuple | None = None  # Blender's render border (min_x, max_x, min_y, max_y), 0-1, y up
     crop: bool = False           # crop the image to the border, as use_crop_to_border
     albedo_pass: bool = False    # also the diffuse albedo at the first hit, as Cycles' Diffuse Color
+    memory_budget: int | None = None  # bytes; None: 80% of physical memory
 
     def validate(self) -> "Settings":
         if self.method not in METHODS:
@@ -60,6 +61,8 @@ class Settings:
             raise InputError(f"--clamp must be finite and >= 0, got {self.clamp}")
         if self.width < 1 or self.height < 1:
             raise InputError(f"--resolution {self.width}x{self.height} is empty: use at least 1x1")
+        if self.memory_budget is not None and not self.memory_budget > 0:
+            raise InputError("--memory-budget must be > 0")
         if self.threads is not None and self.threads < 1:
             raise InputError("--threads must be >= 1")
         if self.border is not None:
@@ -187,8 +190,8 @@ class Shader:
 class BakeResult:
     image: np.ndarray   # (height, width, 3) float32, row 0 at the top
     stats: dict
-    vpls: VPLSet
-    structure: vwspd_native.Structure | None
+    vpls: VPLSet                      # in world space
+    structure: vwspd_native.Structure | None  # in the bake's frame: world minus stats['origin']
     albedo: np.ndarray | None = None  # (height, width, 3) float32 when Settings.albedo_pass
 
 
@@ -202,6 +205,11 @@ def bake(scene: Scene, settings: Settings, progress=None, cache: StructureCache 
     if scene.camera is None:
         raise InputError("the scene has no camera: add one and make it the scene's active camera")
     stats: dict = {"scene": scene.name, "triangles": int(len(scene.triangles))}
+    stats["estimated_bytes"] = check_budget(settings.vpls, settings.method, settings.memory_budget)
+    # Shaded in a frame centred on the scene, where float32 rays keep their
+    # precision; VPLs, structure and cache entries live in that frame.
+    scene, origin = scene.centred()
+    stats["origin"] = [float(x) for x in origin]
     key = cache_key(scene, settings)
     stats["structure_hash"] = key.digest[:16]
     with RayService(scene.vertices, scene.triangles, settings.threads) as rays:
@@ -252,7 +260,8 @@ def bake(scene: Scene, settings: Settings, progress=None, cache: StructureCache 
         rows, cols = settings.border_pixels()
         image = np.ascontiguousarray(image[rows, cols])
         albedo = None if albedo is None else np.ascontiguousarray(albedo[rows, cols])
-    return BakeResult(image, stats, vpls, structure, albedo)
+    world_vpls = dataclasses.replace(vpls, positions=vpls.positions + origin)
+    return BakeResult(image, stats, world_vpls, structure, albedo)
 
 
 def _vpls_and_structure(scene, settings, rays, key, cache, shot, stats, progress):

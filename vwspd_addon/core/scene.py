@@ -5,6 +5,7 @@ local -Z with +Y up. Colours are linear Rec.709 RGB.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import warnings
 
@@ -142,6 +143,26 @@ class Scene:
             uv = w0 * c[:, 0] + u[sel, None] * c[:, 1] + v[sel, None] * c[:, 2]
             out[sel] = self.textures[k].sample(uv)
         return out
+
+    def centred(self) -> tuple["Scene", np.ndarray]:
+        """(a copy of this validated scene moved so that its bounding box is
+        centred on the origin, the offset subtracted). embreex and the shadow
+        rays work in float32, whose spacing at 10^6 is 6 cm: a scene far from
+        the origin is shaded in this local frame, where float32 keeps its
+        precision, and the pass (translation-invariant) is unchanged."""
+        lo, hi = self.bounds
+        offset = 0.5 * (lo + hi)
+        moved = copy.copy(self)
+        moved.vertices = self.vertices - offset
+        shift = np.eye(4)
+        shift[:3, 3] = -offset
+        moved.lights = [dataclasses.replace(l, matrix=shift @ l.matrix) for l in self.lights]
+        for light in moved.lights:
+            light.validate()
+        if self.camera is not None:
+            moved.camera = dataclasses.replace(self.camera, matrix=shift @ self.camera.matrix)
+            moved.camera.validate()
+        return moved, offset
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:

@@ -3,6 +3,7 @@ the visibility wavefront of §4.2 run through the embreex ray service."""
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -18,6 +19,38 @@ from .vpl import VPLSet
 # compute_shading_radii in native/src/octree.hpp for why and what was measured).
 LEAF_SCALE = 1.0
 CHUNK = 1 << 20  # directions per visibility job
+
+
+# Peak bytes per VPL of a bake, from measurements on surface VPL sets (the
+# interior and the Cornell box, 10^5 to 2 x 10^6 VPLs: structure 670-820 B,
+# candidate pairs and visibility flags during the build up to 300 B, VPL
+# arrays and tracing batches 100 B), rounded up. Points filling a volume
+# make several times more pairs; VPLs always lie on surfaces.
+BYTES_PER_VPL = {"naive": 160, "wspd": 1536, "vwspd": 1536}
+FIXED_BYTES = 256 << 20  # the scene, embreex, ray tiles
+
+
+def estimate_bytes(vpl_count: int, method: str) -> int:
+    """Peak memory a bake of vpl_count VPLs is expected to need."""
+    return FIXED_BYTES + vpl_count * BYTES_PER_VPL[method]
+
+
+def default_budget() -> int:
+    """80% of this machine's physical memory."""
+    try:
+        return int(0.8 * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 16 << 30
+
+
+def check_budget(vpl_count: int, method: str, budget: int | None) -> int:
+    """Raises InputError before any work when the bake would not fit."""
+    need = estimate_bytes(vpl_count, method)
+    budget = default_budget() if budget is None else budget
+    if need > budget:
+        raise InputError(f"{vpl_count} VPLs need about {need / 2**30:.1f} GB for {method}, above the memory budget "
+                         f"of {budget / 2**30:.1f} GB: lower --vpls or raise --memory-budget")
+    return need
 
 
 @dataclasses.dataclass
