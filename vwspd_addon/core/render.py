@@ -206,11 +206,13 @@ def bake(scene: Scene, settings: Settings, progress=None, cache: StructureCache 
         raise InputError("the scene has no camera: add one and make it the scene's active camera")
     stats: dict = {"scene": scene.name, "triangles": int(len(scene.triangles))}
     stats["estimated_bytes"] = check_budget(settings.vpls, settings.method, settings.memory_budget)
-    # Shaded in a frame centred on the scene, where float32 rays keep their
-    # precision; VPLs, structure and cache entries live in that frame.
+    # The key is of the scene as given (what the artist changed is what the
+    # cache reports); the bake runs in a frame centred on the scene, where
+    # float32 rays keep their precision, and its VPLs, structure and cache
+    # entry live in that frame (its offset follows from the geometry).
+    key = cache_key(scene, settings)
     scene, origin = scene.centred()
     stats["origin"] = [float(x) for x in origin]
-    key = cache_key(scene, settings)
     stats["structure_hash"] = key.digest[:16]
     with RayService(scene.vertices, scene.triangles, settings.threads) as rays:
         vpls, structure, build = _vpls_and_structure(scene, settings, rays, key, cache, shot, stats, progress)
