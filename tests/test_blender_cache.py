@@ -128,6 +128,7 @@ def test_operator_panel_state_and_clear_cache(cornell_blend, tmp_path):
         bpy.context.scene.frame_set(4)
         bpy.ops.vwspd.bake()
         second = p.last_cache
+        error_line = p.last_error
         folder, size, entries = bake_job.cache_size(bpy.context.view_layer)
         bpy.ops.vwspd.clear_cache()
         after = bake_job.cache_size(bpy.context.view_layer)
@@ -135,9 +136,10 @@ def test_operator_panel_state_and_clear_cache(cornell_blend, tmp_path):
         bpy.ops.wm.read_homefile(use_empty=True)
         unsaved = bake_job.cache_of(bpy.context.view_layer).folder
         result(first=first, second=second, folder=folder, size=size, entries=entries, after=list(after[1:]),
-               unsaved=unsaved)
+               unsaved=unsaved, error_line=error_line)
     """)
     assert r["first"].startswith("built: no cached structure") and r["second"].startswith("cache hit")
     assert r["folder"] == str(tmp_path / "vwspd_cache") and r["entries"] == 1 and r["size"] > 0
     assert r["after"] == [0, 0]
+    assert "LAB RMSE vs naive" in r["error_line"] and "CI" in r["error_line"], "the panel shows the estimate"
     assert not r["unsaved"].startswith(str(tmp_path))

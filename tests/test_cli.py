@@ -32,6 +32,19 @@ def test_bake_writes_exr_stats_and_preview(tmp_path):
     assert s["width"] == 40 and s["height"] == 30 and s["vpl_count"] >= 3000 and s["shadow_rays"] > 0
     assert png.stat().st_size > 0
     assert sorted(os.listdir(tmp_path)) == ["p.png", "pass.exr", "stats.json"], "no temporary files left"
+    # The error estimate, in the stats, the EXR and the summary line.
+    assert s["error_lab_low"] <= s["error_lab_rmse"] <= s["error_lab_high"] and s["error_pixels"] >= 64
+    assert meta["error_lab_rmse"] == pytest.approx(s["error_lab_rmse"]) and "LAB RMSE vs naive" in r.stdout
+
+
+def test_error_estimate_can_be_switched_off(tmp_path):
+    stats = tmp_path / "s.json"
+    r = cli("bake", "--vpls", "2000", "--resolution", "16x16", "--out", str(tmp_path / "a.exr"),
+            "--stats", str(stats), "--no-error-estimate", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert "error_lab_rmse" not in json.loads(stats.read_text())
+    r = cli("bake", "--error-pixels", "1", "--out", str(tmp_path / "b.exr"))
+    assert r.returncode == 2 and "--error-pixels must be" in r.stderr
 
 
 @pytest.mark.parametrize("args, message", [

@@ -90,7 +90,8 @@ def forget_cache_size() -> None:
 def settings_of(view_layer, **overrides) -> Settings:
     p = view_layer.vwspd
     values = dict(method=p.method.lower(), vpls=int(p.vpls), epsilon=float(p.epsilon), spv=int(p.spv),
-                  seed=int(p.seed), clamp=float(p.clamp), albedo_pass=bool(p.albedo_pass))
+                  seed=int(p.seed), clamp=float(p.clamp), albedo_pass=bool(p.albedo_pass),
+                  error_estimate=bool(p.error_estimate))
     values.update({k: v for k, v in overrides.items() if v is not None})
     return Settings(**values)
 
@@ -162,6 +163,7 @@ def finish(context, job: Job, result: BakeResult, load_image: bool = True) -> No
     p.last_vpls = int(s["vpl_count"])
     p.last_output = s["out"]
     p.last_cache = cache_line(s)
+    p.last_error = (f"{s['error_line']}, {s['error_seconds']:.2f} s" if "error_line" in s else "")
     if load_image:
         img = bpy.data.images.load(s["out"], check_existing=True)
         img.reload()
@@ -179,4 +181,5 @@ def cache_line(s: dict) -> str:
 def summary(result: BakeResult) -> str:
     s = result.stats
     return (f"frame {s['frame']}: {s['vpl_count']} VPLs, {cache_line(s)}, build {s['build_seconds']:.2f} s, "
-            f"render {s['render_seconds']:.2f} s, {s['shadow_rays']} shadow rays, {s['pairs']} pairs -> {s['out']}")
+            f"render {s['render_seconds']:.2f} s, {s['shadow_rays']} shadow rays, {s['pairs']} pairs"
+            + (f", {s['error_line']}" if "error_line" in s else "") + f" -> {s['out']}")

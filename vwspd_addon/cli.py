@@ -57,6 +57,10 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--no-cache", action="store_true", help="build the structure, neither reading nor writing the cache")
     b.add_argument("--memory-budget", type=float, default=None, metavar="GB",
                    help="refuse a bake expected to need more memory than this (default: 80%% of RAM)")
+    b.add_argument("--no-error-estimate", action="store_true",
+                   help="skip the estimate of the error against naive on a few pixels (about 5%% of the bake)")
+    b.add_argument("--error-pixels", type=int, default=None, metavar="K",
+                   help="pixels of the error estimate (default: a 5%% ray budget, at least 64)")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
@@ -113,7 +117,8 @@ def bake_command(args) -> int:
 def overrides(args) -> dict:
     """The bake settings given on the command line (None where not given)."""
     return dict(method=args.method, vpls=args.vpls, epsilon=args.epsilon, spv=args.spv, seed=args.seed,
-                clamp=args.clamp, albedo_pass=args.albedo_pass,
+                clamp=args.clamp, albedo_pass=args.albedo_pass, error_pixels=args.error_pixels,
+                error_estimate=False if args.no_error_estimate else None,
                 memory_budget=None if args.memory_budget is None else int(args.memory_budget * 2**30))
 
 
@@ -131,7 +136,8 @@ def write_json(path: str, data) -> None:
 def _summary(s: dict) -> str:
     return (f"{s['method']}: {s['vpl_count']} VPLs, build {s['build_seconds']:.2f} s, render {s['render_seconds']:.2f} s "
             f"({100 * s['embree_fraction']:.0f}% in embreex), {s['shadow_rays_per_pixel']:.1f} shadow rays/pixel, "
-            f"{s['pairs']} pairs, {s['bytes_per_vpl']:.0f} B/VPL, peak {s['peak_rss_mb']:.0f} MB -> {s['out']}")
+            f"{s['pairs']} pairs, {s['bytes_per_vpl']:.0f} B/VPL, peak {s['peak_rss_mb']:.0f} MB"
+            + (f", {s['error_line']} in {s['error_seconds']:.2f} s" if "error_line" in s else "") + f" -> {s['out']}")
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):

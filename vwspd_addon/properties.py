@@ -25,6 +25,9 @@ class VWSPD_ViewLayerSettings(bpy.types.PropertyGroup):
                                           "to multiply the pass by in the compositor, as Cycles' Diffuse Color")
     filepath: StringProperty(name="Output", default="//vwspd/indirect_####.exr", subtype="FILE_PATH",
                              description="EXR per frame: '#' is the frame number, '//' the .blend's folder")
+    error_estimate: BoolProperty(name="Estimate Error", default=True,
+                                 description="Shade a few pixels with every VPL and report the error of the pass "
+                                             "against that naive sum (about 5% of the bake's time)")
     use_cache: BoolProperty(name="Cache Structure", default=True,
                             description="Save the VPLs and pairs once per static shot and reuse them for every "
                                         "frame and camera move (rebuilt when geometry, materials or lights change)")
@@ -42,6 +45,7 @@ class VWSPD_ViewLayerSettings(bpy.types.PropertyGroup):
     last_vpls: IntProperty(name="VPLs", default=0, options={"SKIP_SAVE"})
     last_output: StringProperty(name="Last Output", default="", options={"SKIP_SAVE"})
     last_cache: StringProperty(name="Last Cache", default="", options={"SKIP_SAVE"})
+    last_error: StringProperty(name="Last Error Estimate", default="", options={"SKIP_SAVE"})
 
 
 CLASSES = (VWSPD_ViewLayerSettings,)

@@ -24,6 +24,7 @@ class VIEWLAYER_PT_vwspd(bpy.types.Panel):
         col.prop(p, "seed")
         col.prop(p, "filepath")
         col.prop(p, "albedo_pass")
+        col.prop(p, "error_estimate")
         layout.operator("vwspd.bake", icon="RENDER_STILL")
         if p.last_output:
             box = layout.box()
@@ -32,6 +33,8 @@ class VIEWLAYER_PT_vwspd(bpy.types.Panel):
             box.label(text=f"{p.last_shadow_rays:,} shadow rays, {p.last_pairs:,} pairs")
             if p.last_cache:
                 box.label(text=f"Structure: {p.last_cache}")
+            if p.last_error:
+                box.label(text=p.last_error)
 
 
 class VIEWLAYER_PT_vwspd_cache(bpy.types.Panel):

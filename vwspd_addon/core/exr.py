@@ -24,7 +24,9 @@ def _oiio():
 
 # What of a bake's statistics goes into the EXR's vwspd/* attributes.
 METADATA_KEYS = ("scene", "frame", "method", "vpl_count", "epsilon", "spv", "seed", "clamp", "build_seconds",
-                 "render_seconds", "shadow_rays", "pairs", "structure_hash", "cache", "cache_load_seconds")
+                 "render_seconds", "shadow_rays", "pairs", "structure_hash", "cache", "cache_load_seconds",
+                 "error_lab_rmse", "error_lab_low", "error_lab_high", "error_rel_rmse", "error_rel_low",
+                 "error_rel_high", "error_confidence", "error_pixels", "error_seconds")
 
 
 def metadata_of(stats: dict) -> dict:

@@ -23,6 +23,7 @@ import vwspd_native
 
 from .cache import StructureCache, cache_key
 from .errors import InputError
+from .estimate import pixel_count, run_estimate
 from .rays import RayService
 from .scene import Scene
 from .structure import BuildStats, build_structure, check_budget
@@ -47,6 +48,8 @@ class Settings:
     crop: bool = False           # crop the image to the border, as use_crop_to_border
     albedo_pass: bool = False    # also the diffuse albedo at the first hit, as Cycles' Diffuse Color
     memory_budget: int | None = None  # bytes; None: 80% of physical memory
+    error_estimate: bool = True  # estimate the error against naive on a few pixels (core/estimate.py)
+    error_pixels: int | None = None  # pixels of the estimate; None: a 5% ray budget
 
     def validate(self) -> "Settings":
         if self.method not in METHODS:
@@ -61,6 +64,8 @@ class Settings:
             raise InputError(f"--clamp must be finite and >= 0, got {self.clamp}")
         if self.width < 1 or self.height < 1:
             raise InputError(f"--resolution {self.width}x{self.height} is empty: use at least 1x1")
+        if self.error_pixels is not None and not (isinstance(self.error_pixels, int) and self.error_pixels >= 2):
+            raise InputError(f"--error-pixels must be a whole number >= 2, got {self.error_pixels}")
         if self.memory_budget is not None and not self.memory_budget > 0:
             raise InputError("--memory-budget must be > 0")
         if self.threads is not None and self.threads < 1:
@@ -231,10 +236,17 @@ def bake(scene: Scene, settings: Settings, progress=None, cache: StructureCache 
         render_seconds = time.perf_counter() - t2
         ray_seconds = rays.seconds - ray_t0
         threads = rays.threads
-    image = np.zeros((settings.width * settings.height, 3), np.float32)
-    image[hits.pixel] = values
-    if not np.isfinite(image).all():  # never hand a silently wrong image on
-        raise RuntimeError("the pass has NaN or Inf pixels: please report this scene")
+        image = np.zeros((settings.width * settings.height, 3), np.float32)
+        image[hits.pixel] = values
+        if not np.isfinite(image).all():  # never hand a silently wrong image on
+            raise RuntimeError("the pass has NaN or Inf pixels: please report this scene")
+        if settings.error_estimate and settings.method != "naive" and len(vpls):
+            k = settings.error_pixels or pixel_count(shader.shadow_rays + build.visibility_rays, len(vpls))
+            rows, cols = settings.border_pixels() if settings.border is not None else (None, None)
+            est = run_estimate(image, hits, Shader("naive", vpls, rays, scene.ray_eps, clamp),
+                               settings.width, settings.height, k, settings.seed, rows, cols)
+            stats.update(est.as_stats())
+            stats["error_line"] = est.line()
     pixels = settings.width * settings.height
     stats.update(
         method=settings.method, vpl_count=len(vpls), light_paths=vpls.paths, epsilon=settings.epsilon,
