@@ -31,6 +31,9 @@ REQUIREMENTS = [
     "OpenImageIO==3.2.2.0",
     "scipy==1.18.1",
     "colour-science==0.4.7",
+    # the report: FLIP and the error-against-time plot
+    "flip-evaluator==1.7",
+    "matplotlib==3.11.2",
     # build of the native module
     "nanobind==3.1.0",
     "scikit-build-core==1.1.2",

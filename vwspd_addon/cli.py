@@ -62,7 +62,63 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--error-pixels", type=int, default=None, metavar="K",
                    help="pixels of the error estimate (default: a 5%% ray budget, at least 64)")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
+    r = sub.add_parser("report", help="error against run time: methods, parameters and Cycles on one scene")
+    r.add_argument("scene", nargs="?", default="cornell", help="a .blend file, or a built-in scene")
+    r.add_argument("--out", default=None, help="folder of the report (default out/report_<scene>)")
+    r.add_argument("--resolution", type=_resolution, default=None, help="WxH (default 512x512)")
+    r.add_argument("--vpls", type=int, default=None, help="default VPL count of the sweeps (default 100000)")
+    r.add_argument("--vpl-sweep", default=None, help="VPL counts, comma separated (default 10000,100000,600000)")
+    r.add_argument("--naive-pixels", type=int, default=None, help="lit pixels of the naive reference (default 1024)")
+    r.add_argument("--ladder", default=None, help="Cycles samples, comma separated (default 16,64,256)")
+    r.add_argument("--reference-spp", type=int, default=None, help="samples of the Cycles reference (default 2048)")
+    r.add_argument("--cycles-factor", type=int, default=None,
+                   help="Cycles renders at resolution / this (default 4: it is the slow part)")
+    r.add_argument("--no-cycles", action="store_true", help="leave Cycles out (no total error)")
+    r.add_argument("--tiny", action="store_true", help="a seconds-long plan at 32x32 (for tests)")
     return p
+
+
+def report_command(args) -> int:
+    from .core.errors import InputError
+    from .report import Plan, report
+
+    plan = Plan.tiny() if args.tiny else Plan()
+
+    def ints(text, name):
+        try:
+            values = tuple(int(x) for x in text.split(","))
+        except ValueError:
+            raise InputError(f"--{name} must be whole numbers separated by commas, got {text!r}") from None
+        if not values or min(values) < 1:
+            raise InputError(f"--{name} must be whole numbers >= 1")
+        return values
+
+    if args.resolution:
+        plan.resolution = args.resolution
+    if args.vpls:
+        plan.vpls = args.vpls
+    if args.vpl_sweep:
+        plan.vpl_sweep = ints(args.vpl_sweep, "vpl-sweep")
+    if args.naive_pixels:
+        plan.naive_pixels = args.naive_pixels
+    if args.ladder:
+        plan.ladder = ints(args.ladder, "ladder")
+    if args.reference_spp:
+        plan.reference_spp = max(2, args.reference_spp)
+    if args.cycles_factor:
+        plan.cycles_factor = args.cycles_factor
+    plan.cycles = not args.no_cycles
+    w, h = plan.resolution
+    if w % plan.cycles_factor or h % plan.cycles_factor:
+        raise InputError(f"--resolution {w}x{h} must be a multiple of --cycles-factor {plan.cycles_factor}")
+    name = os.path.splitext(os.path.basename(args.scene))[0]
+    out = args.out or os.path.join("out", f"report_{name}")
+    os.makedirs(out, exist_ok=True)
+    if not os.access(out, os.W_OK):
+        raise InputError(f"report folder {out} is not writable")
+    report(args.scene, out, plan)
+    print(f"report: {os.path.join(out, 'report.md')}")
+    return EXIT_OK
 
 
 def bake_command(args) -> int:
@@ -154,6 +210,8 @@ def main(argv=None) -> int:
     try:
         if args.command == "bake":
             return bake_command(args)
+        if args.command == "report":
+            return report_command(args)
     except InputError as e:
         sys.stderr.write(f"vwspd: error: {e}\n")
         return EXIT_BAD_INPUT

@@ -151,8 +151,8 @@ def tonemap(image: np.ndarray, exposure: float | None = None) -> np.ndarray:
     return (srgb * 255 + 0.5).astype(np.uint8)
 
 
-def write_preview(path: str, image: np.ndarray) -> str:
+def write_preview(path: str, image: np.ndarray, exposure: float | None = None) -> str:
     oiio = _oiio()
-    rgb = np.ascontiguousarray(tonemap(image))
+    rgb = np.ascontiguousarray(tonemap(image, exposure))
     h, w, _ = rgb.shape
     return _write_image(path, ".png", oiio.ImageSpec(w, h, 3, "uint8"), rgb)

@@ -7,6 +7,8 @@ lab_rmse: both images are divided by the same exposure, the 99th percentile
     averaged in RMS over the pixels and divided by 100 (the range of L*).
 rel_mse: mean over pixels and channels of (a - b)^2 / (b^2 + 1e-2 mean(b)^2).
 rel_l2:  ||a - b|| / ||b|| over all pixels and channels.
+flip:    mean HDR-FLIP (NVIDIA's flip-evaluator; linear input, its own
+    exposure range and ACES tone mapping) of a against reference b.
 """
 from __future__ import annotations
 
@@ -55,3 +57,13 @@ def rel_mse(image: np.ndarray, reference: np.ndarray) -> float:
 def rel_l2(image: np.ndarray, reference: np.ndarray) -> float:
     a, b = np.asarray(image, np.float64), np.asarray(reference, np.float64)
     return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-300))
+
+
+def flip(image: np.ndarray, reference: np.ndarray) -> float:
+    import flip_evaluator
+
+    a = np.ascontiguousarray(np.maximum(image, 0), dtype=np.float32)
+    b = np.ascontiguousarray(np.maximum(reference, 0), dtype=np.float32)
+    if not b.any():
+        return 0.0 if not a.any() else 1.0
+    return float(flip_evaluator.evaluate(b, a, "HDR", applyMagma=False)[1])
