@@ -3,7 +3,8 @@
 
     python3 build.py test [pytest args]   .venv, pinned dependencies, native module, whole test suite
     python3 build.py demo                 bake the built-in Cornell box to out/ (EXR, PNG, stats)
-    python3 build.py bench [args]         the core benchmark (tests/benchmarks/bench_core.py)
+    python3 build.py bench [args]         the report on every scene -> tests/benchmarks/RESULTS.md (~30 min)
+    python3 build.py bench-core [args]    the core benchmark (tests/benchmarks/bench_core.py)
     python3 build.py extension            the Blender extension zip in dist/ (official builder + validate)
     python3 build.py env                  only create .venv and build the native module
 
@@ -254,14 +255,15 @@ def main(argv: list[str]) -> int:
                             "--out", "out/cornell_vwspd.exr", "--preview", "out/cornell_vwspd.png",
                             "--stats", "out/cornell_vwspd.json", *rest], cwd=ROOT)
         return r.returncode
-    if command == "bench":
+    if command in ("bench", "bench-core"):
         py = env()
-        r = subprocess.run([py, os.path.join("tests", "benchmarks", "bench_core.py"), *rest], cwd=ROOT)
+        script = "bench_report.py" if command == "bench" else "bench_core.py"
+        r = subprocess.run([py, os.path.join("tests", "benchmarks", script), *rest], cwd=ROOT)
         return r.returncode
     if command == "extension":
         extension(env())
         return 0
-    fail(f"unknown command {command!r}: use test, demo, bench, extension or env")
+    fail(f"unknown command {command!r}: use test, demo, bench, bench-core, extension or env")
     return 2
 
 

@@ -46,6 +46,7 @@ class Plan:
     spv_sweep: tuple = SPV_SWEEP
     eps_sweep: tuple = EPS_SWEEP
     naive_pixels: int = 1024
+    naive_rays: float = 1e8         # at most pixels x VPLs shadow rays per naive reference
     cycles: bool = True
     ladder: tuple = LADDER
     reference_spp: int = 2048
@@ -166,22 +167,23 @@ def report(scene_name: str, out: str, plan: Plan | None = None) -> dict:
         with RayService(centred.vertices, centred.triangles) as rays:
             hits = primary_hits(centred, rays, w, h)
             rng = np.random.default_rng(plan.seed + 77)
-            pick = np.sort(rng.choice(len(hits.pixel), min(plan.naive_pixels, len(hits.pixel)), replace=False))
+            order = rng.permutation(len(hits.pixel))  # nested subsets: fewer pixels for more VPLs
             for n, (vpls, vpl_seconds, clamp) in sorted(vpl_sets.items()):
+                k = int(min(plan.naive_pixels, max(64, plan.naive_rays / max(1, len(vpls))), len(hits.pixel)))
+                pick = np.sort(order[:k])
                 _log(f"naive over {len(vpls)} VPLs on {len(pick)} pixels")
                 local = dataclasses.replace(vpls, positions=vpls.positions - origin)
                 shader = Shader("naive", local, rays, centred.ray_eps, clamp)
                 t0 = time.perf_counter()
                 values = shader.shade(hits.points[pick], hits.normals[pick])
                 t = (time.perf_counter() - t0) * len(hits.pixel) / max(1, len(pick))
-                naive[n] = values
+                naive[n] = (hits.pixel[pick], values)
                 runs.append(dict(method="naive", vpls=n, epsilon=None, spv=None, name=run_name(dict(method="naive", vpls=n)),
                                  preprocess_s=vpl_seconds, render_s=t, total_s=vpl_seconds + t,
                                  shadow_rays_per_px=shader.shadow_rays / max(1, len(pick)) * len(hits.pixel) / (w * h),
                                  pairs=None, structure_mb=0.0, peak_rss_mb=None, scaled_from_pixels=int(len(pick))))
-        flat = hits.pixel[pick]
         for row in runs:
-            ref = naive[row["vpls"]]
+            flat, ref = naive[row["vpls"]]
             img = images[row["name"]].reshape(-1, 3)[flat] if row["method"] != "naive" else ref
             row["lab_vs_naive"] = lab_rmse(img[None].astype(np.float64), ref[None])
             row["relmse_vs_naive"] = rel_mse(img, ref)
@@ -243,7 +245,7 @@ def report(scene_name: str, out: str, plan: Plan | None = None) -> dict:
         be = _break_even(scene, settings(dict(default)), default, runs, cyc)
         summary = dict(scene=scene_name, resolution=[w, h], vpls=plan.vpls, triangles=int(len(scene.triangles)),
                        cycles=None if cyc is None else {k: v for k, v in cyc.items() if k != "image"},
-                       break_even=be, naive_pixels=int(len(pick)))
+                       break_even=be, naive_pixels={str(n): int(len(v[0])) for n, v in naive.items()})
         data = dict(summary=summary, runs=runs)
         with open(os.path.join(out, "runs.json"), "w") as fh:
             json.dump(data, fh, indent=2, default=float)
@@ -342,8 +344,9 @@ def markdown(data: dict) -> str:
     s, runs = data["summary"], data["runs"]
     lines = [f"# vwspd report: {s['scene']}", "",
              f"{s['triangles']} triangles, {s['resolution'][0]}x{s['resolution'][1]}, default {s['vpls']} VPLs. "
-             f"naive on {s['naive_pixels']} lit pixels, its render time scaled to the frame; errors against naive "
-             f"are on those pixels (the clustering error)."]
+             f"naive on a seeded subset of the lit pixels (per VPL count: "
+             f"{', '.join(f'{k}: {v}' for k, v in s['naive_pixels'].items())}), its render time scaled to the frame; "
+             f"errors against naive are on those pixels (the clustering error)."]
     if s["cycles"]:
         c = s["cycles"]
         lines.append(f"Cycles reference: {c['spp']} spp at {c['width']}x{c['height']} (2 seeds averaged, "
