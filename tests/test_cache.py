@@ -254,3 +254,14 @@ def test_concurrent_writers_leave_one_valid_entry(tmp_path):
     assert c.size()[1] == 1 and not [n for n in os.listdir(tmp_path / "c") if n.endswith(".tmp")]
     r = bake(cornell_box(), Settings(vpls=20000, width=24, height=24), cache=c)
     assert r.stats["cache"] == "hit" and np.array_equal(r.image, a)
+
+
+def test_validate_is_idempotent_for_the_key():
+    """A scene validated twice (once by the caller, once by bake) keeps its
+    key: smooth normals are not renormalised bit by bit again."""
+    s = cornell_box().validate()
+    rng = np.random.default_rng(2)
+    n = np.repeat(s.face_normals[:, None, :], 3, axis=1) + rng.normal(0, 0.05, (len(s.triangles), 3, 3))
+    s.corner_normals = n.astype(np.float32)
+    first = cache_key(s.validate(), Settings(**SMALL)).digest
+    assert cache_key(s.validate(), Settings(**SMALL)).digest == first

@@ -243,7 +243,7 @@ def report(scene_name: str, out: str, plan: Plan | None = None) -> dict:
         default = next(r for r in runs if r["name"] == run_name(dict(method="vwspd", vpls=plan.vpls, epsilon=0.25,
                                                                       spv=5)))
         be = _break_even(scene, settings(dict(default)), default, runs, cyc)
-        summary = dict(scene=scene_name, resolution=[w, h], vpls=plan.vpls, triangles=int(len(scene.triangles)),
+        summary = dict(scene=os.path.splitext(os.path.basename(scene_name))[0], resolution=[w, h], vpls=plan.vpls, triangles=int(len(scene.triangles)),
                        cycles=None if cyc is None else {k: v for k, v in cyc.items() if k != "image"},
                        break_even=be, naive_pixels={str(n): int(len(v[0])) for n, v in naive.items()})
         data = dict(summary=summary, runs=runs)

@@ -121,7 +121,8 @@ def write_results(done: dict, res: int, seconds: float):
             lead = (f"[{name}](reports/{name}/report.md) | {s['triangles']}" if k == 0 else " | ")
             tail = (f"{fmt(floor, '.4f')} | {fmt(be.get('cache_pays_from_frame'), 'd')} | "
                     f"{fmt(be.get('beats_cycles_from_frame'), 'd')}") if k == 0 else " | | "
-            lines.append(f"| {lead} | {label} | {fmt(r['preprocess_s'], '.2f')} | {fmt(r['render_s'], '.2f')} | "
+            render = r["total_s"] if r["method"] == "cycles" else r["render_s"]  # Cycles: scaled to full size
+            lines.append(f"| {lead} | {label} | {fmt(r['preprocess_s'], '.2f')} | {fmt(render, '.2f')} | "
                          f"{fmt(r['shadow_rays_per_px'], '.1f')} | {fmt(r['pairs'], 'd')} | "
                          f"{fmt(r.get('lab_vs_naive'), '.4f')} | {fmt(r.get('lab_vs_cycles'), '.4f')} | "
                          f"{fmt(r.get('flip_vs_cycles'), '.4f')} | {tail} |")

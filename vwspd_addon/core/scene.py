@@ -94,8 +94,13 @@ class Scene:
             uv = None if uv is None else uv[keep]
             tex_index = None if tex_index is None else tex_index[keep]
         if normals is not None:
+            # Only normals that are not unit already: validate() is idempotent,
+            # bit for bit (the structure cache hashes these arrays).
             lengths = np.linalg.norm(normals, axis=2, keepdims=True)
-            normals = np.where(lengths > 0, normals / np.maximum(lengths, 1e-30), 0).astype(np.float32)
+            off = np.abs(lengths - 1) > 1e-6
+            if off.any():
+                fixed = np.where(lengths > 0, normals / np.maximum(lengths, 1e-30), 0).astype(np.float32)
+                normals = np.where(off, fixed, normals).astype(np.float32)
 
         self.vertices, self.triangles, self.albedo = v, t, albedo
         self.emission, self.corner_normals, self.holdout = emission, normals, holdout
