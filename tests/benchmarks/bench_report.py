@@ -97,7 +97,10 @@ def write_results(done: dict, res: int, seconds: float):
              "[reports/](reports/). Errors: LAB RMSE against the naive sum over the same VPLs (on a pixel subset: "
              "the clustering error) and against a converged Cycles render (the total error, at a quarter of the "
              "resolution, Cycles being the slow part; our images box-averaged to it). Cycles times are scaled to "
-             "the full resolution.", "",
+             "the full resolution; 'Cycles at equal error' is the cheapest step of its ladder (16, 64, 256 spp, "
+             "noisy or through the compositor's Denoise node) whose total error is at most vwspd's. 'cache pays "
+             "from frame': caching the structure against rebuilding it per frame; 'beats Cycles from frame': vwspd "
+             "(built once, then cached frames) against that Cycles step per frame.", "",
              "| scene | triangles | method | preprocess s | render s | shadow rays/px | pairs | LAB vs naive | "
              "LAB vs Cycles | FLIP vs Cycles | Cycles noise floor | cache pays from frame | beats Cycles from frame |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -132,6 +135,16 @@ def write_results(done: dict, res: int, seconds: float):
     with open(os.path.join(HERE, "RESULTS.md"), "w") as f:
         f.write("\n".join(lines))
     log(f"wrote {os.path.join(HERE, 'RESULTS.md')}")
+
+
+def rewrite(minutes: float, res: int = 512):
+    """RESULTS.md again from the reports under out/bench/ (no rendering)."""
+    done = {}
+    for name in ("cornell", "interior", "veach_ajar", "fireplace_room", "sibenik"):
+        path = os.path.join(ROOT, "out", "bench", name, "runs.json")
+        if os.path.exists(path):
+            done[name] = (json.load(open(path)), 0.0)
+    write_results(done, res, 60 * minutes)
 
 
 if __name__ == "__main__":
