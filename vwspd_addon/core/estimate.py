@@ -121,7 +121,7 @@ def estimate_error(image: np.ndarray, pixels: np.ndarray, naive: np.ndarray, con
 
 
 def run_estimate(image_flat, hits, shader_naive, width, height, k, seed, rows=None, cols=None,
-                 confidence=CONFIDENCE) -> ErrorEstimate:
+                 confidence=CONFIDENCE, progress=None) -> ErrorEstimate:
     """Samples k pixels, shades the hit ones with every VPL, and estimates."""
     t0 = time.perf_counter()
     pixels = stratified_pixels(width, height, k, seed, rows, cols)
@@ -132,6 +132,6 @@ def run_estimate(image_flat, hits, shader_naive, width, height, k, seed, rows=No
     lit = idx >= 0
     before = shader_naive.shadow_rays
     if lit.any():
-        naive[lit] = shader_naive.shade(hits.points[idx[lit]], hits.normals[idx[lit]])
+        naive[lit] = shader_naive.shade(hits.points[idx[lit]], hits.normals[idx[lit]], progress)
     return estimate_error(image_flat, pixels, naive, confidence, time.perf_counter() - t0,
                           shader_naive.shadow_rays - before)

@@ -244,7 +244,8 @@ def bake(scene: Scene, settings: Settings, progress=None, cache: StructureCache 
             k = settings.error_pixels or pixel_count(shader.shadow_rays + build.visibility_rays, len(vpls))
             rows, cols = settings.border_pixels() if settings.border is not None else (None, None)
             est = run_estimate(image, hits, Shader("naive", vpls, rays, scene.ray_eps, clamp),
-                               settings.width, settings.height, k, settings.seed, rows, cols)
+                               settings.width, settings.height, k, settings.seed, rows, cols,
+                               progress=progress)  # a cancel also stops the estimate
             stats.update(est.as_stats())
             stats["error_line"] = est.line()
     pixels = settings.width * settings.height
