@@ -10,7 +10,7 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, assume, given, settings, strategies as st
 
 from conftest import ROOT
 from vwspd_addon.core import cache as cachemod
@@ -216,7 +216,8 @@ def test_fuzzed_files_are_refused_in_one_line(entry, tmp_path, data):
     """Flipped bytes, truncation and garbage anywhere: CacheError, never
     another exception (nor a crash of the process running this)."""
     path, key, _ = entry
-    raw = bytearray(open(path, "rb").read())
+    original = open(path, "rb").read()
+    raw = bytearray(original)
     kind = data.draw(st.sampled_from(["flip", "truncate", "garbage", "zero"]))
     if kind == "flip":
         for _ in range(data.draw(st.integers(1, 8))):
@@ -229,6 +230,7 @@ def test_fuzzed_files_are_refused_in_one_line(entry, tmp_path, data):
         raw[i:i + 64] = data.draw(st.binary(min_size=1, max_size=64))
     else:
         raw = bytearray(data.draw(st.integers(0, 4096)))
+    assume(bytes(raw) != original)  # two flips of one bit cancel out
     bad = tmp_path / key.filename
     bad.write_bytes(bytes(raw))
     with pytest.raises(CacheError) as err:

@@ -327,3 +327,24 @@ def interior_small():
     scene = occluded_interior(rooms=(2, 1))
     naive = bake(scene, settings(method="naive", vpls=4000, width=24, height=24)).image
     return scene, naive
+
+
+def test_emitters_and_black_surfaces_in_view_are_zero():
+    """Cycles' Diffuse Indirect is 0 where the surface has no diffuse part: an
+    Emission material in view, or a black albedo (found on fireplace_room,
+    whose window panes are its emitters: they made half its total error)."""
+    def extras(mb):
+        mb.quad([(-0.5, -1, 0.3), (0.5, -1, 0.3), (0.5, -1, 1.3), (-0.5, -1, 1.3)], (0.0, 0.0, 0.0),
+                emission=(5.0, 5.0, 5.0))
+        mb.quad([(0.8, -1, 0.3), (1.6, -1, 0.3), (1.6, -1, 1.3), (0.8, -1, 1.3)], (0.0, 0.0, 0.0))
+    scene = scene_of(floor_and_wall(extras), LAMP, eye=(0.5, -4, 0.8), target=(0.5, 0, 0.8))
+    s = scene.validate()
+    with RayService(s.vertices, s.triangles) as rays:
+        from vwspd_addon.core.render import primary_hits
+        org, dirs, tnear, tfar = s.camera.rays(RES, RES)
+        prim = rays.intersect(org + dirs * tnear[:, None], dirs, tfar - tnear)[0]
+    dark = np.zeros(RES * RES, bool)
+    dark[prim >= 0] = s.albedo[prim[prim >= 0]].max(axis=1) == 0
+    assert dark.sum() > 50, "the emitter and the black card are in view"
+    img = bake(scene, settings()).image.reshape(-1, 3)
+    assert (img[dark] == 0).all() and img[~dark & (prim >= 0)].max() > 0

@@ -6,7 +6,8 @@ vwspd  the V-WSPD of the paper: the same, over pairs kept by visibility.
 
 The pass follows Cycles' Diffuse Indirect: irradiance / pi from light that
 has bounced at least once, at the first camera hit, without the albedo of
-the shaded surface. Pixels that see no geometry are 0.
+the shaded surface. Pixels that see no geometry, or a surface without a
+diffuse part (emitters, black albedo), are 0, as in Cycles.
 """
 from __future__ import annotations
 
@@ -122,13 +123,19 @@ def primary_hits(scene: Scene, rays: RayService, width: int, height: int, albedo
         hit[hit] = ~scene.holdout[prim[hit]]  # holdout surfaces stay 0 in the pass
     hit = np.flatnonzero(hit)
     prim, u, v = prim[hit], u[hit].astype(np.float64), v[hit].astype(np.float64)
+    # A surface with no diffuse part (an Emission material, a black albedo or
+    # texel) reflects no indirect diffuse light: Cycles' Diffuse Indirect is
+    # 0 there, and so is this pass (it leaves the albedo out otherwise).
+    alb = scene.albedo_at(prim, u, v)
+    diffuse = alb.max(axis=1) > 0
+    if not diffuse.all():
+        hit, prim, u, v, alb = hit[diffuse], prim[diffuse], u[diffuse], v[diffuse], alb[diffuse]
     d = dirs[hit]
     ng = scene.face_normals[prim]
     ng = np.where((np.einsum("ij,ij->i", ng, d) > 0)[:, None], -ng, ng)
     ns = scene.shading_normals(prim, u, v)
     ns = np.where((np.einsum("ij,ij->i", ns, ng) < 0)[:, None], -ns, ns)
-    alb = scene.albedo_at(prim, u, v) if albedo else None
-    return ShadingPoints(scene.surface_points(prim, u, v), _unit32(ns), hit, alb)
+    return ShadingPoints(scene.surface_points(prim, u, v), _unit32(ns), hit, alb if albedo else None)
 
 
 class Shader:
