@@ -4,8 +4,9 @@ PyPI one), written through the compositor's File Output node (Blender 5.x)
 into a multilayer EXR, and read back by part.
 
 Settings follow what makes Cycles' 'Diffuse Indirect' comparable with the
-VPL pass: CPU, no sample clamping, adaptive sampling off, 64 bounces,
-glossy and transmission off, a 0.01 px filter (pixel centres). With
+VPL pass: CPU, no sample clamping, adaptive sampling off, 64 diffuse and
+glossy bounces with reflective caustics, transmission off, a 0.01 px
+filter (pixel centres). With
 denoise=True the pass also goes through the compositor's Denoise node
 (OIDN, with the albedo and normal passes), as a user who wants a clean
 pass from Cycles would do: Cycles' own denoiser only touches Combined.
@@ -30,9 +31,14 @@ sc.render.engine = "CYCLES"
 c = sc.cycles
 c.device, c.samples, c.use_adaptive_sampling, c.use_denoising, c.seed = "CPU", spp, False, False, seed
 c.sample_clamp_direct = c.sample_clamp_indirect = 0
-c.max_bounces = c.diffuse_bounces = 64  # VPL paths end by Russian roulette only
-c.glossy_bounces = c.transmission_bounces = 0
-c.caustics_reflective = c.caustics_refractive = False
+# VPL paths end by Russian roulette only. Glossy transport stays on, with
+# reflective caustics (Blender's defaults): a Principled surface sends part
+# of its light to its specular layer, and that light goes on to light the
+# scene, as the VPLs' diffuse reflection of the whole base colour does.
+# Transmission is off: the VPL pass has no refraction.
+c.max_bounces = c.diffuse_bounces = c.glossy_bounces = 64
+c.transmission_bounces = 0
+c.caustics_reflective, c.caustics_refractive = True, False
 c.filter_width = 0.01  # the VPL pass samples pixel centres
 sc.render.resolution_x, sc.render.resolution_y = w, h
 sc.render.resolution_percentage = 100
