@@ -3,7 +3,6 @@ and geometry-nodes-instanced objects and converted text end up where Cycles
 draws them (its Depth pass), and image textures are looked up by UV as
 Cycles does (its Diffuse Color pass against our albedo pass)."""
 import os
-import textwrap
 
 import numpy as np
 import pytest

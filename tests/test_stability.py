@@ -340,7 +340,6 @@ def test_emitters_and_black_surfaces_in_view_are_zero():
     scene = scene_of(floor_and_wall(extras), LAMP, eye=(0.5, -4, 0.8), target=(0.5, 0, 0.8))
     s = scene.validate()
     with RayService(s.vertices, s.triangles) as rays:
-        from vwspd_addon.core.render import primary_hits
         org, dirs, tnear, tfar = s.camera.rays(RES, RES)
         prim = rays.intersect(org + dirs * tnear[:, None], dirs, tfar - tnear)[0]
     dark = np.zeros(RES * RES, bool)

@@ -95,8 +95,8 @@ def main(argv=None):
                resolution=args.resolution, frames=args.frames, summary=summary, rows=rows)
     with open(args.json, "w") as f:
         json.dump(out, f, indent=2)
-    print(f"| frames | first frame s | cached frame s | rebuilt frame s | load s | store s | "
-          f"VPLs + build s | entry MB | total cached s | total rebuilt s | break-even |")
+    print("| frames | first frame s | cached frame s | rebuilt frame s | load s | store s | "
+          "VPLs + build s | entry MB | total cached s | total rebuilt s | break-even |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     s = summary
     print(f"| {args.frames} | {s['first_frame_seconds']:.2f} | {s['cached_frame_seconds']:.2f} | "

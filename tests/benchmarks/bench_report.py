@@ -62,7 +62,6 @@ def main(argv=None):
     ap.add_argument("--scenes", default="cornell,interior,veach_ajar,fireplace_room,sibenik")
     ap.add_argument("--resolution", type=int, default=512)
     args = ap.parse_args(argv)
-    from vwspd_addon.report import Plan
 
     os.makedirs(os.path.join(ROOT, "out", "bench"), exist_ok=True)
     done = {}
