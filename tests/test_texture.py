@@ -102,3 +102,10 @@ def test_untextured_scene_makes_no_lookups():
 def test_bad_texture_arrays(kw, message):
     with pytest.raises(InputError, match=message):
         plane_scene(Texture(PIXELS), **kw).validate()
+
+
+def test_hdr_texture_mean_stays_an_albedo():
+    """A float texture with values above 1 (HDR data used as a colour) gives
+    a mean albedo within [0, 1], like its clamped lookups."""
+    t = Texture(np.full((2, 2, 3), 3.0, np.float32))
+    assert np.allclose(t.mean, 1.0)

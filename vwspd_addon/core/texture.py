@@ -75,7 +75,7 @@ class Texture:
     @property
     def mean(self) -> np.ndarray:
         """Mean linear colour: what the texture reflects on average."""
-        px = self.pixels.reshape(-1, 3).astype(np.float64)
+        px = np.clip(self.pixels.reshape(-1, 3).astype(np.float64), 0.0, 1.0)  # as validate() clamps
         return (srgb_to_linear(px) if self.srgb else px).mean(axis=0)
 
 
