@@ -18,6 +18,18 @@ def result(**kw):
 """
 
 
+# An empty scene and a helper that links an object into it, for scripts that
+# build their own .blend.
+EMPTY_SCENE = """
+bpy.ops.wm.read_factory_settings(use_empty=True)
+scene = bpy.context.scene
+col = scene.collection
+def add(obj):
+    col.objects.link(obj)
+    return obj
+"""
+
+
 def run_bpy(code: str, timeout: int = 600, env: dict | None = None) -> dict:
     script = PRELUDE + textwrap.dedent(code)
     r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=timeout,

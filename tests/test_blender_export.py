@@ -3,19 +3,14 @@ holdout, materials; and cancellation of a running bake."""
 import os
 import textwrap
 
-from blender_util import run_bpy
+from blender_util import EMPTY_SCENE, run_bpy
 
 SETUP = """
 from vwspd_addon import registration
 from vwspd_addon.export import export_scene
 import numpy as np
 registration.register()
-bpy.ops.wm.read_factory_settings(use_empty=True)
-scene = bpy.context.scene
-col = scene.collection
-def add(obj):
-    col.objects.link(obj)
-    return obj
+""" + EMPTY_SCENE + """
 cam = add(bpy.data.objects.new("cam", bpy.data.cameras.new("cam")))
 cam.location = (0, -10, 2)
 cam.rotation_euler = (1.4, 0, 0)

@@ -7,22 +7,15 @@ import os
 import numpy as np
 import pytest
 
-from blender_util import cli, run_bpy
+from blender_util import EMPTY_SCENE, cli, run_bpy
 from cycles_util import render_cycles
 from vwspd_addon.core import exr
 
 RES = 64
 
-BUILD = """
-import math
-bpy.ops.wm.read_factory_settings(use_empty=True)
-scene = bpy.context.scene
+BUILD = "import math\n" + EMPTY_SCENE + """
 scene.render.resolution_x = scene.render.resolution_y = {res}
 scene.world = None
-col = scene.collection
-def add(obj):
-    col.objects.link(obj)
-    return obj
 cam = add(bpy.data.objects.new("cam", bpy.data.cameras.new("cam")))
 cam.location = (0.5, -9, 6)
 cam.rotation_euler = (math.radians(55), 0, math.radians(4))

@@ -129,7 +129,7 @@ def report(scene_name: str, out: str, plan: Plan | None = None) -> dict:
     from .core.metrics import exposure_of, flip, lab_distance, lab_rmse, rel_mse
     from .core.rays import RayService
     from .core.render import Settings, Shader, bake, primary_hits
-    from .core.structure import default_budget, estimate_bytes
+    from .core.structure import fits_budget
 
     plan = plan or Plan()
     os.makedirs(os.path.join(out, "images"), exist_ok=True)
@@ -139,7 +139,6 @@ def report(scene_name: str, out: str, plan: Plan | None = None) -> dict:
         scene, blend = load_scene(scene_name, work)
         scene.validate()
         w, h = plan.resolution
-        budget = default_budget()
         runs, images = [], {}
 
         def settings(c):
@@ -148,7 +147,7 @@ def report(scene_name: str, out: str, plan: Plan | None = None) -> dict:
 
         # ---- our methods
         vpl_sets = {}
-        for c in configurations(plan, lambda m: estimate_bytes(m, "vwspd") < budget):
+        for c in configurations(plan, lambda m: fits_budget(m, "vwspd")):
             _log(f"{run_name(c)}")
             r = bake(scene, settings(c))
             s = r.stats
@@ -229,7 +228,7 @@ def report(scene_name: str, out: str, plan: Plan | None = None) -> dict:
                 row["flip_vs_cycles"] = flip(img, cyc["image"])
                 d = np.clip(lab_distance(img, cyc["image"]) / 100.0 * 128.0, 0, 1)
                 grey = (np.repeat(d[:, :, None], 3, axis=2) * 255 + 0.5).astype(np.uint8)
-                _write_png(os.path.join(out, "errors", f"{row['name']}_x128.png"), grey)
+                exr.write_png(os.path.join(out, "errors", f"{row['name']}_x128.png"), grey)
 
         # ---- images
         # One exposure for all: the default vwspd image's 99th percentile at 0.8.
@@ -255,16 +254,6 @@ def report(scene_name: str, out: str, plan: Plan | None = None) -> dict:
         return data
     finally:
         shutil.rmtree(work, ignore_errors=True)
-
-
-def _write_png(path, rgb8):
-    import OpenImageIO as oiio
-
-    h, w, _ = rgb8.shape
-    o = oiio.ImageOutput.create(path)
-    o.open(path, oiio.ImageSpec(w, h, 3, "uint8"))
-    o.write_image(np.ascontiguousarray(rgb8))
-    o.close()
 
 
 def _break_even(scene, settings, default, runs, cyc) -> dict:

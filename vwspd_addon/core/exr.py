@@ -151,8 +151,13 @@ def tonemap(image: np.ndarray, exposure: float | None = None) -> np.ndarray:
     return (srgb * 255 + 0.5).astype(np.uint8)
 
 
-def write_preview(path: str, image: np.ndarray, exposure: float | None = None) -> str:
+def write_png(path: str, rgb8: np.ndarray) -> str:
+    """An (h, w, 3) uint8 image as PNG, written like every output here."""
     oiio = _oiio()
-    rgb = np.ascontiguousarray(tonemap(image, exposure))
+    rgb = np.ascontiguousarray(rgb8, dtype=np.uint8)
     h, w, _ = rgb.shape
     return _write_image(path, ".png", oiio.ImageSpec(w, h, 3, "uint8"), rgb)
+
+
+def write_preview(path: str, image: np.ndarray, exposure: float | None = None) -> str:
+    return write_png(path, tonemap(image, exposure))

@@ -43,11 +43,15 @@ def default_budget() -> int:
         return 16 << 30
 
 
+def fits_budget(vpl_count: int, method: str, budget: int | None = None) -> bool:
+    return estimate_bytes(vpl_count, method) <= (default_budget() if budget is None else budget)
+
+
 def check_budget(vpl_count: int, method: str, budget: int | None) -> int:
     """Raises InputError before any work when the bake would not fit."""
     need = estimate_bytes(vpl_count, method)
     budget = default_budget() if budget is None else budget
-    if need > budget:
+    if not fits_budget(vpl_count, method, budget):
         raise InputError(f"{vpl_count} VPLs need about {need / 2**30:.1f} GB for {method}, above the memory budget "
                          f"of {budget / 2**30:.1f} GB: lower --vpls or raise --memory-budget")
     return need
